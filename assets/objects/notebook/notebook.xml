@@ -1,0 +1,15 @@
+<mujoco model="notebook">
+  <compiler angle="radian"/>
+
+  <worldbody>
+    <body name="bottom">
+      <joint name="root" type="free"/>
+      <geom name="bottom_0" size="0.102 0.0035 0.15" pos="0.108 0.0035 0" type="box" conaffinity="3" friction="0.8" rgba="0.15 0.3 0.6 1" density="346.074"/>
+      <geom name="bottom_1" size="0.006 0.15" type="cylinder" conaffinity="3" friction="0.8" rgba="0.15 0.3 0.6 1" density="346.074"/>
+      <body name="top">
+        <joint name="hinge" range="0 0.0523599" armature="0.0001" damping="0.02" axis="0 0 -1" limited="true"/>
+        <geom name="top_0" size="0.102 0.0035 0.15" pos="0.108 -0.0035 0" type="box" conaffinity="3" friction="0.8" rgba="0.2 0.4 0.75 1" density="326.797"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>

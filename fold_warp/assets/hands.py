@@ -1,0 +1,510 @@
+"""Built-in robot hands, the floating wrist, mirroring, and users' own hands.
+
+Hand frame (at the wrist): +z points from the wrist to the fingers and +x towards the thumb; the
+palm faces +y on the left hand and -y on the right hand. Designs are written in the left hand's
+frame: every finger flexes about its segment's -x axis (positive angle = flexion towards the palm)
+and abducts about its segment's +y axis; a finger segment is a capsule along its body's +z from
+the joint to the next joint.
+
+Right hands are the mirror image of left hands through the hand frame's x-z plane
+(``mirror_spec``): positions p -> M p, orientations R -> M R M, hinge axes a -> -M a, slide axes a ->
+M a, with M = diag(1, -1, 1). The same joint values then give mirrored poses.
+
+Every hand hangs from a 6-DoF floating wrist (``add_floating_wrist``): three slides along world x,
+y, z (their qpos is the wrist position in metres) and three hinges about x, y, z applied in that
+order (qpos = intrinsic XYZ Euler angles), all position actuated, as in DexMachina.
+
+Keypoint sites ``kp_00``..``kp_20`` follow the 21 human (ARCTIC/MANO) keypoints: 0 wrist; 1-3 index;
+4-6 middle; 7-9 pinky; 10-12 ring; 13-15 thumb; 16-20 tips (thumb, index, middle, ring, pinky).
+A hand without a finger has no sites for it (``HandInfo.keypoint_sites`` holds None there).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fold_warp.errors import AssetError
+from fold_warp.geometry import MIRROR_Y, axis_angle_quat, mirror_quat, quat_mul
+
+FLEX = (-1.0, 0.0, 0.0)
+ABD = (0.0, 1.0, 0.0)
+TWIST = (0.0, 0.0, 1.0)
+
+FINGERS = ("thumb", "index", "middle", "ring", "pinky")
+# human keypoint indices per finger: three knuckles (proximal -> distal) and the tip
+HUMAN_KEYPOINTS = {
+    "index": (1, 2, 3, 17),
+    "middle": (4, 5, 6, 18),
+    "pinky": (7, 8, 9, 20),
+    "ring": (10, 11, 12, 19),
+    "thumb": (13, 14, 15, 16),
+}
+WRIST_JOINTS = ("wrist_tx", "wrist_ty", "wrist_tz", "wrist_rx", "wrist_ry", "wrist_rz")
+HAND_CONTYPE, HAND_CONAFFINITY = 2, 1  # hands touch objects/table (bit 0), never themselves
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    axis: tuple
+    range: tuple  # rad
+    driver: str | None = None  # coupled joint: q = coef * q_driver + offset (equality constraint)
+    coef: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class Segment:
+    length: float
+    radius: float
+    joints: tuple  # Joint..., applied in order at the segment's base
+
+
+@dataclass(frozen=True)
+class Finger:
+    name: str
+    pos: tuple  # base position in the parent body frame
+    quat: tuple  # base orientation in the parent body frame
+    segments: tuple
+    parent: str = "palm"
+
+
+@dataclass(frozen=True)
+class SubPalm:
+    """An extra palm body with one joint (e.g. the Schunk SVH's palm fold j5)."""
+
+    name: str
+    pos: tuple
+    joint: Joint
+    half_size: tuple
+    box_pos: tuple
+
+
+@dataclass(frozen=True)
+class HandDesign:
+    name: str
+    palm_half: tuple  # box half extents
+    palm_pos: tuple  # box centre in the hand frame
+    mass: float  # kg, whole hand
+    fingers: tuple
+    kp: float  # finger position gain, N m / rad
+    kv: float  # finger damping gain, N m s / rad
+    sub_palms: tuple = ()
+    armature: float = 2e-3
+
+
+@dataclass
+class HandInfo:
+    """What the scene, retargeting and rewards need to know about a (compiled) hand."""
+
+    name: str
+    side: str
+    wrist_joints: list
+    finger_joints: list  # every non-wrist hinge/slide, actuated or coupled
+    actuated_joints: list  # finger joints driven by actuators (wrist excluded)
+    fingertips: list  # site names, thumb first
+    keypoint_sites: list  # 21 entries: site name or None
+    root_body: str = "palm"
+    extra: dict = field(default_factory=dict)
+
+
+def _q(axis, deg):
+    return tuple(axis_angle_quat(axis, np.deg2rad(deg)))
+
+
+def _qmul(*qs):
+    out = np.array([1.0, 0.0, 0.0, 0.0])
+    for q in qs:
+        out = quat_mul(out, np.asarray(q))
+    return tuple(out)
+
+
+def _finger(name, pos, lengths, radius, joints_per_segment, quat=(1.0, 0.0, 0.0, 0.0), parent="palm"):
+    segs = tuple(Segment(l, radius, tuple(js)) for l, js in zip(lengths, joints_per_segment))
+    return Finger(name, pos, quat, segs, parent)
+
+
+def allegro() -> HandDesign:
+    # Wonik Allegro Hand v4: 4 fingers x 4 joints, all 16 actuated; 1.08 kg; fingers 45 mm apart.
+    def f(name, x, tilt):
+        p = name[0]
+        return _finger(
+            name, (x, 0.0, 0.095), (0.054, 0.0384, 0.0267 + 0.012), 0.0125,
+            [[Joint(f"{p}_j0", ABD, (-0.47, 0.47)), Joint(f"{p}_j1", FLEX, (-0.196, 1.61))],
+             [Joint(f"{p}_j2", FLEX, (-0.174, 1.709))], [Joint(f"{p}_j3", FLEX, (-0.227, 1.618))]],
+            quat=_q(ABD, tilt))
+    thumb = _finger(
+        "thumb", (0.035, 0.02, 0.02), (0.0177, 0.0514, 0.0423 + 0.012), 0.0125,
+        [[Joint("t_j0", TWIST, (0.263, 1.396)), Joint("t_j1", ABD, (-0.105, 1.163))],
+         [Joint("t_j2", FLEX, (-0.189, 1.644))], [Joint("t_j3", FLEX, (-0.162, 1.719))]],
+        quat=_qmul(_q(ABD, 75), _q(TWIST, -90)))
+    return HandDesign("allegro", (0.047, 0.016, 0.048), (0.0, 0.0, 0.048), 1.08,
+                      (thumb, f("index", 0.0454, 2), f("middle", 0.0, 0), f("ring", -0.0454, -2)), kp=3.0, kv=0.1)
+
+
+def inspire() -> HandDesign:
+    # Inspire RH56: 6 actuators, 12 joints (4 x [proximal, coupled intermediate], thumb yaw, pitch,
+    # coupled intermediate and distal); about 0.54 kg.
+    def f(name, x, lp, ld):
+        p = name[0]
+        return _finger(
+            name, (x, 0.0, 0.105), (lp, ld), 0.0085,
+            [[Joint(f"{p}_proximal", FLEX, (0.0, 1.47))],
+             [Joint(f"{p}_intermediate", FLEX, (0.0, 1.56), driver=f"{p}_proximal", coef=1.06)]])
+    thumb = _finger(
+        "thumb", (0.028, 0.012, 0.035), (0.022, 0.032, 0.028), 0.009,
+        [[Joint("t_yaw", TWIST, (0.0, 1.308)), Joint("t_pitch", FLEX, (0.0, 0.6))],
+         [Joint("t_intermediate", FLEX, (0.0, 0.8), driver="t_pitch", coef=1.334)],
+         [Joint("t_distal", FLEX, (0.0, 0.4), driver="t_pitch", coef=0.667)]],
+        quat=_qmul(_q(ABD, 70), _q(TWIST, -90)))
+    return HandDesign("inspire", (0.042, 0.014, 0.053), (0.0, 0.0, 0.053), 0.54,
+                      (thumb, f("index", 0.029, 0.032, 0.045), f("middle", 0.0097, 0.032, 0.05),
+                       f("ring", -0.0097, 0.032, 0.045), f("pinky", -0.029, 0.028, 0.038)), kp=1.5, kv=0.05)
+
+
+def xhand() -> HandDesign:
+    # Robotera XHAND1: 12 actuated joints (thumb 3, index 3 with abduction, middle/ring/pinky 2);
+    # about 1.1 kg.
+    def f(name, x, lp, ld, abd=False):
+        p = name[0]
+        first = [Joint(f"{p}_abd", ABD, (-0.17, 0.17))] if abd else []
+        return _finger(
+            name, (x, 0.0, 0.1), (lp, ld), 0.0095,
+            [first + [Joint(f"{p}_j1", FLEX, (0.0, 1.92))], [Joint(f"{p}_j2", FLEX, (0.0, 1.92))]])
+    thumb = _finger(
+        "thumb", (0.032, 0.014, 0.03), (0.03, 0.033, 0.03), 0.0105,
+        [[Joint("t_rot", TWIST, (0.0, 1.83)), Joint("t_j1", FLEX, (-0.7, 1.05))],
+         [Joint("t_j2", FLEX, (0.0, 1.57))], []],
+        quat=_qmul(_q(ABD, 65), _q(TWIST, -90)))
+    # the thumb's last segment has no joint of its own: merge it into the second one
+    thumb = Finger(thumb.name, thumb.pos, thumb.quat,
+                   (thumb.segments[0], Segment(0.033 + 0.03, 0.0105, thumb.segments[1].joints)))
+    return HandDesign("xhand", (0.045, 0.016, 0.05), (0.0, 0.0, 0.05), 1.1,
+                      (thumb, f("index", 0.03, 0.045, 0.05, abd=True), f("middle", 0.01, 0.048, 0.052),
+                       f("ring", -0.01, 0.045, 0.05), f("pinky", -0.03, 0.038, 0.044)), kp=2.5, kv=0.08)
+
+
+def schunk() -> HandDesign:
+    # Schunk SVH: 9 actuators, 20 joints. Couplings: spread drives index/ring/pinky spread;
+    # thumb opposition drives the palm fold j5; each distal actuator drives the last phalanx.
+    def f(name, x, lengths, spread, prox, dist, tip, parent="palm", z=0.1, ring_like=False):
+        p = name[0]
+        j0 = [Joint(f"{p}_spread", ABD, (-0.5, 0.5), driver="spread", coef=spread)] if spread else []
+        if ring_like:  # one actuator flexes all three phalanges
+            js = [j0 + [Joint(prox, FLEX, (0.0, 0.98))],
+                  [Joint(dist, FLEX, (0.0, 1.33), driver=prox, coef=1.357)],
+                  [Joint(tip, FLEX, (0.0, 1.5), driver=prox, coef=1.5)]]
+        else:
+            js = [j0 + [Joint(prox, FLEX, (0.0, 0.8))], [Joint(dist, FLEX, (0.0, 1.33))],
+                  [Joint(tip, FLEX, (0.0, 1.6), driver=dist, coef=1.2)]]
+        return _finger(name, (x, 0.0, z), lengths, 0.0095, js, parent=parent)
+
+    thumb = _finger(
+        "thumb", (0.03, 0.015, 0.02), (0.036, 0.026, 0.03), 0.011,
+        [[Joint("thumb_opposition", TWIST, (0.0, 0.99)), Joint("thumb_flexion", FLEX, (0.0, 0.97))],
+         [Joint("t_j3", FLEX, (0.0, 1.33), driver="thumb_flexion", coef=1.01511)],
+         [Joint("t_j4", FLEX, (0.0, 1.33), driver="thumb_flexion", coef=1.44889)]],
+        quat=_qmul(_q(ABD, 60), _q(TWIST, -90)))
+    # the index spread is the actuated "finger spread" joint itself (the SVH's Finger_Spread)
+    index = _finger(
+        "index", (0.028, 0.0, 0.1), (0.048, 0.026, 0.03), 0.0095,
+        [[Joint("spread", ABD, (0.0, 0.5)), Joint("index_proximal", FLEX, (0.0, 0.8))],
+         [Joint("index_distal", FLEX, (0.0, 1.33))],
+         [Joint("i_j14", FLEX, (0.0, 1.6), driver="index_distal", coef=1.0450)]])
+    middle = f("middle", 0.009, (0.05, 0.03, 0.032), None, "middle_proximal", "middle_distal", "m_j15")
+    fold = SubPalm("palm_fold", (-0.005, 0.0, 0.04), Joint("j5", TWIST, (0.0, 0.98), driver="thumb_opposition",
+                                                                 coef=0.5), (0.022, 0.014, 0.032), (-0.02, 0.0, 0.03))
+    ring = f("ring", -0.005, (0.048, 0.026, 0.03), -0.5, "ring", "r_j12", "r_j16", parent="palm_fold", z=0.06,
+             ring_like=True)
+    pinky = f("pinky", -0.025, (0.04, 0.022, 0.027), -1.0, "pinky", "p_j13", "p_j17", parent="palm_fold", z=0.055,
+              ring_like=True)
+    return HandDesign("schunk", (0.044, 0.016, 0.05), (0.0, 0.0, 0.05), 1.3,
+                      (thumb, index, middle, ring, pinky), kp=3.0, kv=0.1, sub_palms=(fold,))
+
+
+HANDS = {f.__name__: f for f in (inspire, allegro, xhand, schunk)}
+
+
+def get_design(name: str) -> HandDesign:
+    try:
+        return HANDS[name]()
+    except KeyError:
+        raise AssetError(f"unknown hand {name!r}; built-in hands: {', '.join(sorted(HANDS))}, "
+                         "or pass --hand-mjcf PATH --hand-spec YAML for your own") from None
+
+
+def _keypoint_anchors(finger: Finger):
+    """(segment index, z offset) of the finger's three knuckle keypoints and its tip."""
+    n = len(finger.segments)
+    if n >= 3:
+        knuckles = [(i, 0.0) for i in range(n - 3, n)]
+    elif n == 2:
+        knuckles = [(0, 0.0), (1, 0.0), (1, 0.55 * finger.segments[1].length)]
+    else:
+        raise AssetError(f"finger {finger.name}: needs at least 2 segments")
+    last = finger.segments[-1]
+    return knuckles + [(n - 1, last.length + 0.5 * last.radius)]
+
+
+def build_hand_spec(design: HandDesign, side: str = "right"):
+    """MjSpec of one hand, its root body `palm` at the world origin, with a floating wrist."""
+    import mujoco
+
+    if side not in ("left", "right"):
+        raise AssetError(f"hand side {side!r}: expected 'left' or 'right'")
+    spec = mujoco.MjSpec()
+    spec.modelname = f"{design.name}_{side}"
+    palm = spec.worldbody.add_body()
+    palm.name = "palm"
+    bodies = {"palm": palm}
+    geoms = []
+
+    def add_box(body, name, half, pos):
+        g = body.add_geom()
+        g.name, g.type, g.size, g.pos = name, mujoco.mjtGeom.mjGEOM_BOX, list(half), list(pos)
+        geoms.append(g)
+
+    add_box(palm, "palm_geom", design.palm_half, design.palm_pos)
+    site = palm.add_site()
+    site.name, site.pos = "kp_00", [0.0, 0.0, 0.0]
+    joints, couplings = [], []
+
+    def add_joint(body, j: Joint):
+        jj = body.add_joint()
+        jj.name, jj.type, jj.axis = j.name, mujoco.mjtJoint.mjJNT_HINGE, list(j.axis)
+        jj.range, jj.limited = list(j.range), mujoco.mjtLimited.mjLIMITED_TRUE
+        jj.armature, jj.damping = design.armature, [0.02, 0.0, 0.0]
+        joints.append(j)
+        if j.driver:
+            couplings.append(j)
+
+    for sp in design.sub_palms:
+        b = bodies["palm"].add_body()
+        b.name, b.pos = sp.name, list(sp.pos)
+        add_joint(b, sp.joint)
+        add_box(b, f"{sp.name}_geom", sp.half_size, sp.box_pos)
+        bodies[sp.name] = b
+
+    tips, kp_sites = [], {0: "kp_00"}
+    for finger in design.fingers:
+        parent = bodies[finger.parent]
+        seg_bodies = []
+        for i, seg in enumerate(finger.segments):
+            b = parent.add_body()
+            b.name = f"{finger.name}_{i}"
+            if i == 0:
+                b.pos, b.quat = list(finger.pos), list(finger.quat)
+            else:
+                b.pos = [0.0, 0.0, finger.segments[i - 1].length]
+            for j in seg.joints:
+                add_joint(b, j)
+            g = b.add_geom()
+            g.name, g.type = f"{finger.name}_{i}_geom", mujoco.mjtGeom.mjGEOM_CAPSULE
+            g.size, g.pos = [seg.radius, seg.length / 2, 0.0], [0.0, 0.0, seg.length / 2]
+            geoms.append(g)
+            seg_bodies.append(b)
+            parent = b
+        ids = HUMAN_KEYPOINTS[finger.name]
+        for k, (si, z) in zip(ids, _keypoint_anchors(finger)):
+            s = seg_bodies[si].add_site()
+            s.name, s.pos = f"kp_{k:02d}", [0.0, 0.0, z]
+            kp_sites[k] = s.name
+        t = seg_bodies[-1].add_site()
+        last = finger.segments[-1]
+        t.name, t.pos, t.size = f"tip_{finger.name}", [0.0, 0.0, last.length + 0.5 * last.radius], [0.004, 0, 0]
+        tips.append(t.name)
+
+    volume = 0.0
+    for g in geoms:
+        r, h = g.size[0], g.size[1]
+        volume += 8 * np.prod(g.size) if g.type == mujoco.mjtGeom.mjGEOM_BOX else np.pi * r * r * (2 * h + 4 * r / 3)
+    for g in geoms:
+        g.density = design.mass / volume
+        g.contype, g.conaffinity, g.condim = HAND_CONTYPE, HAND_CONAFFINITY, 3
+        g.friction = [1.0, 0.005, 0.0001]
+        g.rgba = [0.2, 0.2, 0.22, 1.0] if g.name == "palm_geom" else [0.35, 0.35, 0.4, 1.0]
+
+    for j in joints:
+        if j.driver:
+            eq = spec.add_equality()
+            eq.name, eq.type = f"couple_{j.name}", mujoco.mjtEq.mjEQ_JOINT
+            eq.name1, eq.name2 = j.name, j.driver
+            eq.data = [j.offset, j.coef] + [0.0] * 10
+        else:
+            a = spec.add_actuator()
+            a.name, a.target, a.trntype = f"act_{j.name}", j.name, mujoco.mjtTrn.mjTRN_JOINT
+            a.set_to_position(kp=design.kp, kv=design.kv)
+            a.ctrlrange, a.ctrllimited = list(j.range), mujoco.mjtLimited.mjLIMITED_TRUE
+            a.forcerange, a.forcelimited = [-10 * design.kp, 10 * design.kp], mujoco.mjtLimited.mjLIMITED_TRUE
+    if side == "right":  # designs are left hands
+        mirror_spec(spec)
+    add_floating_wrist(spec, "palm")
+    for b in spec.bodies:
+        if b.name:
+            b.gravcomp = 1.0
+    spec.modelname = f"{design.name}_{side}"
+    return spec, HandInfo(
+        name=design.name, side=side, wrist_joints=list(WRIST_JOINTS),
+        finger_joints=[j.name for j in joints], actuated_joints=[j.name for j in joints if not j.driver],
+        fingertips=tips, keypoint_sites=[kp_sites.get(k) for k in range(21)])
+
+
+def _resolved_quat(spec, elem):
+    """The element's orientation as a quaternion, whatever form (euler, axisangle, ...) it was given in."""
+    import mujoco
+
+    if elem.alt.type != mujoco.mjtOrientation.mjORIENTATION_QUAT:
+        q = mujoco.MjSpec.resolve_orientation(spec.compiler.degree, spec.compiler.eulerseq, elem.alt)
+        elem.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
+        return np.asarray(q)
+    return np.asarray(elem.quat)
+
+
+def mirror_spec(spec) -> None:
+    """Reflect every body, joint, geom, site and frame of `spec` through the x-z plane, in place.
+
+    Primitive geoms are symmetric, so their sizes stay; mesh geoms would need mirrored vertices and
+    are refused (give the other side's file instead).
+    """
+    import mujoco
+
+    M = MIRROR_Y
+
+    def frame_like(e):
+        e.pos = list(M @ np.asarray(e.pos))
+        e.quat = list(mirror_quat(_resolved_quat(spec, e)))
+
+    for b in spec.bodies:
+        if b.name == "world":
+            continue
+        frame_like(b)
+        if b.explicitinertial:
+            b.ipos = list(M @ np.asarray(b.ipos))
+            b.iquat = list(mirror_quat(np.asarray(b.iquat)))
+    for j in spec.joints:
+        j.pos = list(M @ np.asarray(j.pos))
+        a = np.asarray(j.axis)
+        if j.type == mujoco.mjtJoint.mjJNT_HINGE:
+            j.axis = list(-M @ a)
+        elif j.type == mujoco.mjtJoint.mjJNT_SLIDE:
+            j.axis = list(M @ a)
+    for g in spec.geoms:
+        if g.type == mujoco.mjtGeom.mjGEOM_MESH:
+            raise AssetError(f"geom {g.name!r} is a mesh: a mirrored copy needs mirrored vertices; "
+                             "give the other side's model file in the hand spec instead")
+        ft = np.asarray(g.fromto)
+        if np.all(np.isfinite(ft)) and np.any(ft != 0):
+            g.fromto = list(np.concatenate([M @ ft[:3], M @ ft[3:]]))
+        frame_like(g)
+    for s in spec.sites:
+        frame_like(s)
+    for f in spec.frames:
+        frame_like(f)
+
+
+def add_floating_wrist(spec, root: str, kp_pos: float = 1500.0, kv_pos: float = 80.0,
+                       kp_rot: float = 25.0, kv_rot: float = 1.2) -> None:
+    """Give body `root` three world-aligned slides and three hinges (XYZ), position actuated."""
+    import mujoco
+
+    body = spec.body(root)
+    if body is None:
+        raise AssetError(f"floating wrist: no body named {root!r} in the hand model")
+    existing = [j.name for j in body.joints]
+    if existing:
+        raise AssetError(f"body {root!r} already has joints {existing}; name them as wrist_joints in "
+                         "the hand spec instead of adding a floating wrist")
+    axes = np.eye(3)
+    for name, kind, axis in zip(WRIST_JOINTS, ["slide"] * 3 + ["hinge"] * 3, list(axes) + list(axes)):
+        j = body.add_joint()
+        j.name, j.axis = name, list(axis)
+        j.type = mujoco.mjtJoint.mjJNT_SLIDE if kind == "slide" else mujoco.mjtJoint.mjJNT_HINGE
+        j.armature = 0.05 if kind == "slide" else 5e-3
+        j.damping = [1.0 if kind == "slide" else 0.05, 0.0, 0.0]
+        if kind == "hinge":
+            j.range, j.limited = [-4 * np.pi, 4 * np.pi], mujoco.mjtLimited.mjLIMITED_FALSE
+        a = spec.add_actuator()
+        a.name, a.target, a.trntype = f"act_{name}", name, mujoco.mjtTrn.mjTRN_JOINT
+        if kind == "slide":
+            a.set_to_position(kp=kp_pos, kv=kv_pos)
+            a.ctrlrange, a.ctrllimited = [-2.0, 2.0], mujoco.mjtLimited.mjLIMITED_FALSE
+        else:
+            a.set_to_position(kp=kp_rot, kv=kv_rot)
+
+
+def load_user_hand(mjcf: str | Path, spec_yaml: str | Path, side: str = "right"):
+    """A user's hand (MJCF or URDF, compiled by MuJoCo) described by a small YAML file.
+
+    YAML keys: ``root_body`` (the palm/wrist body), ``fingertips`` (site or body names),
+    ``keypoints`` (mapping human keypoint index 0..20 -> site or body name, optional),
+    ``wrist_joints`` (six joint names if the file has its own floating wrist; absent: one is added),
+    ``left_mjcf`` (optional file for the left hand; else the right hand is mirrored).
+    """
+    import mujoco
+    import yaml
+
+    mjcf, spec_yaml = Path(mjcf), Path(spec_yaml)
+    for p, what in ((mjcf, "hand model (--hand-mjcf)"), (spec_yaml, "hand spec (--hand-spec)")):
+        if not p.is_file():
+            raise AssetError(f"{what}: file {p} does not exist")
+    cfg = yaml.safe_load(spec_yaml.read_text()) or {}
+    for key in ("root_body", "fingertips"):
+        if key not in cfg:
+            raise AssetError(f"{spec_yaml}: missing key {key!r} (expected root_body, fingertips, optional "
+                             "keypoints, wrist_joints, left_mjcf)")
+    path = mjcf
+    if side == "left" and cfg.get("left_mjcf"):
+        path = (spec_yaml.parent / cfg["left_mjcf"]).resolve()
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except Exception as e:  # mujoco raises ValueError with the parser's message
+        raise AssetError(f"{path}: MuJoCo could not read the hand model: {e}") from e
+    if side == "left" and not cfg.get("left_mjcf"):
+        mirror_spec(spec)
+    # URDF imports put meshes/joint limits in; we only require the named elements to exist
+    body_names = {b.name for b in spec.bodies}
+    site_names = {s.name for s in spec.sites}
+    joint_names = {j.name for j in spec.joints}
+    root = cfg["root_body"]
+    if root not in body_names:
+        raise AssetError(f"{spec_yaml}: root_body {root!r} not found in {path} (bodies: {sorted(body_names)[:20]})")
+
+    def as_site(name, what):
+        if name in site_names:
+            return name
+        if name in body_names:  # make a site at the body origin so every lookup is a site
+            s = spec.body(name).add_site()
+            s.name = f"{what}_{name}"
+            site_names.add(s.name)
+            return s.name
+        raise AssetError(f"{spec_yaml}: {what} {name!r} is neither a site nor a body in {path}")
+
+    tips = [as_site(n, "tip") for n in cfg["fingertips"]]
+    kps = [None] * 21
+    for k, n in (cfg.get("keypoints") or {}).items():
+        if not 0 <= int(k) <= 20:
+            raise AssetError(f"{spec_yaml}: keypoint index {k}: expected 0..20")
+        kps[int(k)] = as_site(n, "kp")
+    wrist = cfg.get("wrist_joints")
+    if wrist:
+        missing = [w for w in wrist if w not in joint_names]
+        if missing or len(wrist) != 6:
+            raise AssetError(f"{spec_yaml}: wrist_joints must name 6 joints of {path}; missing: {missing}")
+    else:
+        add_floating_wrist(spec, root)
+        wrist = list(WRIST_JOINTS)
+    for b in spec.bodies:
+        if b.name != "world":
+            b.gravcomp = 1.0
+    for g in spec.geoms:
+        g.contype, g.conaffinity = HAND_CONTYPE, HAND_CONAFFINITY
+        g.condim = max(3, g.condim)
+    act_targets = {a.target for a in spec.actuators}
+    fingers = [j.name for j in spec.joints if j.name not in wrist and j.type in (
+        mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)]
+    return spec, HandInfo(name=cfg.get("name", mjcf.stem), side=side, wrist_joints=list(wrist),
+                          finger_joints=fingers, actuated_joints=[j for j in fingers if j in act_targets],
+                          fingertips=tips, keypoint_sites=kps, root_body=root)

@@ -1,0 +1,17 @@
+"""Project exception types.
+
+Every error raised on bad input names the file or argument, the field and what was expected, so a
+researcher can fix the input without reading the source.
+"""
+
+
+class FoldError(Exception):
+    """Base class of every error fold_warp raises on purpose."""
+
+
+class AssetError(FoldError):
+    """A hand, object or scene description is unknown, incomplete or inconsistent."""
+
+
+class SimulationError(FoldError):
+    """A simulator call got arrays of the wrong shape/dtype/device, or the state is unusable."""

@@ -1,0 +1,218 @@
+"""Bimanual scene: two floating robot hands + an articulated object + a table, via mujoco.MjSpec.
+
+Names carry the prefixes ``lh_``, ``rh_`` and ``obj_``. Control runs at 60 Hz with 2 physics
+substeps (timestep 1/120 s). Hands collide with the object and the table, never with themselves or
+each other (contype/conaffinity bits); the object's two parts never collide (parent-child filter).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fold_warp.assets.hands import HandInfo, build_hand_spec, get_design, load_user_hand
+from fold_warp.assets.objects import Anchors, ArticulatedObject, get_object
+from fold_warp.errors import AssetError
+
+CONTROL_HZ = 60
+SUBSTEPS = 2
+TIMESTEP = 1.0 / (CONTROL_HZ * SUBSTEPS)
+MAX_DOF = 60
+PREFIX = {"left": "lh_", "right": "rh_"}
+
+# home pose: hands above the table at either side of the object, palms down, fingers along +y
+_HOME_WRIST = {
+    "right": (np.array([0.3, -0.2, 0.25]), np.array([[-1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]]).T),
+    "left": (np.array([-0.3, -0.2, 0.25]), np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]).T),
+}
+
+
+@dataclass
+class HandIndex:
+    """Model indices of one hand (all int arrays, in the composed scene)."""
+
+    info: HandInfo
+    wrist_qpos: np.ndarray
+    wrist_dof: np.ndarray
+    finger_qpos: np.ndarray
+    actuated_qpos: np.ndarray
+    wrist_act: np.ndarray
+    finger_act: np.ndarray
+    fingertip_site: np.ndarray
+    keypoint_site: np.ndarray  # (21,), -1 where the hand lacks that keypoint
+    geoms: np.ndarray
+    bodies: np.ndarray
+    ctrl_lo: np.ndarray
+    ctrl_hi: np.ndarray
+
+
+@dataclass
+class Scene:
+    """A compiled bimanual scene and the indices everything downstream needs."""
+
+    spec: object
+    model: object  # mujoco.MjModel
+    hand_name: str
+    obj: ArticulatedObject
+    anchors: Anchors
+    hands: dict  # side -> HandIndex
+    obj_root_qpos: int  # address of the free joint (7 qpos: pos, quat wxyz)
+    obj_root_dof: int
+    obj_hinge_qpos: int
+    obj_hinge_dof: int
+    obj_bodies: dict  # "bottom"/"top" -> body id
+    home_qpos: np.ndarray
+    home_ctrl: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    def info(self) -> dict:
+        m = self.model
+        return {
+            "hand": self.hand_name, "object": self.obj.name,
+            "nq": int(m.nq), "nv": int(m.nv), "nu": int(m.nu), "nbody": int(m.nbody), "ngeom": int(m.ngeom),
+            "neq": int(m.neq), "anchors": len(self.anchors), "timestep": float(m.opt.timestep),
+            "substeps": SUBSTEPS, "control_hz": CONTROL_HZ,
+            "hands": {
+                side: {"nu": int(len(h.wrist_act) + len(h.finger_act)), "n_finger_actuators": int(len(h.finger_act)),
+                       "n_finger_joints": int(len(h.finger_qpos)), "fingertips": list(h.info.fingertips),
+                       "keypoints": int((h.keypoint_site >= 0).sum())}
+                for side, h in self.hands.items()},
+        }
+
+    def to_xml(self) -> str:
+        return self.spec.to_xml()
+
+
+def _ids(model, kind, names):
+    import mujoco
+
+    out = []
+    for n in names:
+        i = mujoco.mj_name2id(model, kind, n)
+        if i < 0:
+            raise AssetError(f"scene: {kind.name} {n!r} not found after composition")
+        out.append(i)
+    return np.asarray(out, dtype=np.int64)
+
+
+def _wrist_euler(rot: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(rot).as_euler("XYZ")
+
+
+def build_scene(hand: str = "allegro", obj: str | ArticulatedObject = "box", *, n_anchors: int = 256,
+                anchor_seed: int = 0, hand_mjcf: str | Path | None = None,
+                hand_spec: str | Path | None = None) -> Scene:
+    """Compose and compile the scene. `hand` names a built-in hand unless `hand_mjcf` is given."""
+    import mujoco
+
+    if (hand_mjcf is None) != (hand_spec is None):
+        raise AssetError("a user hand needs both --hand-mjcf PATH and --hand-spec YAML")
+    obj = get_object(obj) if isinstance(obj, str) else obj
+    spec = mujoco.MjSpec()
+    spec.modelname = f"fold_{hand if hand_mjcf is None else Path(hand_mjcf).stem}_{obj.name}"
+    spec.option.timestep = TIMESTEP
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    spec.option.iterations = 20
+    spec.option.ls_iterations = 8
+    spec.compiler.autolimits = True
+
+    table = spec.worldbody.add_geom()
+    table.name, table.type = "table", mujoco.mjtGeom.mjGEOM_BOX
+    table.size, table.pos = [0.6, 0.5, 0.02], [0.0, 0.0, -0.02]
+    table.contype, table.conaffinity, table.condim = 1, 3, 3
+    table.rgba = [0.8, 0.75, 0.65, 1.0]
+    light = spec.worldbody.add_light()
+    light.pos, light.dir = [0, -0.5, 1.5], [0, 0.3, -1]
+
+    infos = {}
+    for side in ("left", "right"):
+        if hand_mjcf is None:
+            hspec, info = build_hand_spec(get_design(hand), side)
+        else:
+            hspec, info = load_user_hand(hand_mjcf, hand_spec, side)
+        frame = spec.worldbody.add_frame()
+        spec.attach(hspec, prefix=PREFIX[side], frame=frame)
+        infos[side] = info
+    obj_frame = spec.worldbody.add_frame()
+    obj.add_to_body(obj_frame, prefix="obj_")
+
+    try:
+        model = spec.compile()
+    except ValueError as e:
+        raise AssetError(f"scene {spec.modelname}: MuJoCo could not compile it: {e}") from e
+    if model.nv > MAX_DOF:
+        raise AssetError(f"scene {spec.modelname}: {model.nv} DoF > {MAX_DOF} allowed per world "
+                         "(two hands + object); use a hand with fewer joints")
+
+    J, A, S, G, B = (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_SITE,
+                     mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_BODY)
+    hands = {}
+    for side, info in infos.items():
+        p = PREFIX[side]
+        wj = _ids(model, J, [p + n for n in info.wrist_joints])
+        fj = _ids(model, J, [p + n for n in info.finger_joints])
+        aj = _ids(model, J, [p + n for n in info.actuated_joints])
+        act_of_joint = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)
+                        if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT}
+        missing = [info.wrist_joints[i] for i, j in enumerate(wj) if int(j) not in act_of_joint]
+        if missing:
+            raise AssetError(f"hand {info.name} ({side}): wrist joints {missing} have no actuator")
+        root = mujoco.mj_name2id(model, B, p + info.root_body)
+        bodies = np.asarray([b for b in range(model.nbody) if _is_descendant(model, b, root)], dtype=np.int64)
+        geoms = np.asarray([g for g in range(model.ngeom) if model.geom_bodyid[g] in set(bodies.tolist())],
+                           dtype=np.int64)
+        kp = np.asarray([mujoco.mj_name2id(model, S, p + n) if n else -1 for n in info.keypoint_sites],
+                        dtype=np.int64)
+        finger_act = np.asarray([act_of_joint[int(j)] for j in aj if int(j) in act_of_joint], dtype=np.int64)
+        wrist_act = np.asarray([act_of_joint[int(j)] for j in wj], dtype=np.int64)
+        acts = np.concatenate([wrist_act, finger_act])
+        lo, hi = model.actuator_ctrlrange[acts].T.copy()
+        unlimited = ~model.actuator_ctrllimited[acts].astype(bool)
+        lo[unlimited], hi[unlimited] = -np.inf, np.inf
+        hands[side] = HandIndex(
+            info=info, wrist_qpos=model.jnt_qposadr[wj], wrist_dof=model.jnt_dofadr[wj],
+            finger_qpos=model.jnt_qposadr[fj], actuated_qpos=model.jnt_qposadr[aj], wrist_act=wrist_act,
+            finger_act=finger_act, fingertip_site=_ids(model, S, [p + n for n in info.fingertips]),
+            keypoint_site=kp, geoms=geoms, bodies=bodies, ctrl_lo=lo, ctrl_hi=hi)
+
+    root_j = mujoco.mj_name2id(model, J, "obj_root")
+    hinge_j = mujoco.mj_name2id(model, J, "obj_hinge")
+    home = model.qpos0.copy()
+    b = obj.bounds()
+    home[model.jnt_qposadr[root_j]:model.jnt_qposadr[root_j] + 7] = [
+        -(b[0, 0] + b[1, 0]) / 2, -(b[0, 2] + b[1, 2]) / 2, obj.rest_height() + 1e-3,
+        np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0]
+    # lid slightly ajar: resting exactly on the hinge limit (distance 0) is a knife edge where C
+    # MuJoCo and MuJoCo-Warp may activate the limit one step apart
+    home[model.jnt_qposadr[hinge_j]] = obj.alpha_range[0] + 0.01
+    ctrl = np.zeros(model.nu)
+    for side, h in hands.items():
+        if hand_mjcf is None:
+            pos, rot = _HOME_WRIST[side]
+            home[h.wrist_qpos] = np.concatenate([pos, _wrist_euler(rot)])
+        ctrl[h.wrist_act] = home[h.wrist_qpos]
+        for a in h.finger_act:
+            j = model.actuator_trnid[a, 0]
+            lo_j, hi_j = model.jnt_range[j] if model.jnt_limited[j] else (0.0, 0.0)
+            home[model.jnt_qposadr[j]] = np.clip(0.0, lo_j, hi_j)
+            ctrl[a] = home[model.jnt_qposadr[j]]
+    anchors = obj.sample_anchors(n_anchors, anchor_seed)
+    return Scene(spec=spec, model=model, hand_name=infos["right"].name, obj=obj, anchors=anchors, hands=hands,
+                 obj_root_qpos=int(model.jnt_qposadr[root_j]), obj_root_dof=int(model.jnt_dofadr[root_j]),
+                 obj_hinge_qpos=int(model.jnt_qposadr[hinge_j]), obj_hinge_dof=int(model.jnt_dofadr[hinge_j]),
+                 obj_bodies={"bottom": mujoco.mj_name2id(model, B, "obj_bottom"),
+                             "top": mujoco.mj_name2id(model, B, "obj_top")},
+                 home_qpos=home, home_ctrl=ctrl)
+
+
+def _is_descendant(model, body: int, root: int) -> bool:
+    while body > 0:
+        if body == root:
+            return True
+        body = model.body_parentid[body]
+    return root == 0 and body == 0
