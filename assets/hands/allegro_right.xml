@@ -12,16 +12,16 @@
       <geom name="palm_geom" size="0.047 0.016 0.048" pos="0 0 0.048" type="box" contype="2" rgba="0.2 0.2 0.22 1" density="1685.98"/>
       <site name="kp_00"/>
       <body name="thumb_0" pos="0.035 -0.02 0.02" quat="0.560986 0.430459 0.430459 0.560986" gravcomp="1">
-        <joint name="t_j0" range="0.00459022 0.0243648" armature="0.002" damping="0.02" axis="0 0 -1" limited="true"/>
-        <joint name="t_j1" range="-0.0018326 0.0202982" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
+        <joint name="t_j0" range="0.263 1.396" armature="0.002" damping="0.02" axis="0 0 -1" limited="true"/>
+        <joint name="t_j1" range="-0.105 1.163" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
         <geom name="thumb_0_geom" size="0.0125 0.00885" pos="0 0 0.00885" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
         <site name="kp_13"/>
         <body name="thumb_1" pos="0 0 0.0177" gravcomp="1">
-          <joint name="t_j2" range="-0.00329867 0.0286932" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+          <joint name="t_j2" range="-0.189 1.644" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
           <geom name="thumb_1_geom" size="0.0125 0.0257" pos="0 0 0.0257" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
           <site name="kp_14"/>
           <body name="thumb_2" pos="0 0 0.0514" gravcomp="1">
-            <joint name="t_j3" range="-0.00282743 0.0300022" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+            <joint name="t_j3" range="-0.162 1.719" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
             <geom name="thumb_2_geom" size="0.0125 0.02715" pos="0 0 0.02715" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
             <site name="kp_15"/>
             <site name="kp_16" pos="0 0 0.06055"/>
@@ -30,16 +30,16 @@
         </body>
       </body>
       <body name="index_0" pos="0.0454 0 0.095" quat="0.999848 0 0.0174524 0" gravcomp="1">
-        <joint name="i_j0" range="-0.00820305 0.00820305" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
-        <joint name="i_j1" range="-0.00342085 0.0280998" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+        <joint name="i_j0" range="-0.47 0.47" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
+        <joint name="i_j1" range="-0.196 1.61" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
         <geom name="index_0_geom" size="0.0125 0.027" pos="0 0 0.027" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
         <site name="kp_01"/>
         <body name="index_1" pos="0 0 0.054" gravcomp="1">
-          <joint name="i_j2" range="-0.00303687 0.0298277" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+          <joint name="i_j2" range="-0.174 1.709" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
           <geom name="index_1_geom" size="0.0125 0.0192" pos="0 0 0.0192" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
           <site name="kp_02"/>
           <body name="index_2" pos="0 0 0.0384" gravcomp="1">
-            <joint name="i_j3" range="-0.0039619 0.0282394" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+            <joint name="i_j3" range="-0.227 1.618" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
             <geom name="index_2_geom" size="0.0125 0.01935" pos="0 0 0.01935" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
             <site name="kp_03"/>
             <site name="kp_17" pos="0 0 0.04495"/>
@@ -48,16 +48,16 @@
         </body>
       </body>
       <body name="middle_0" pos="0 0 0.095" gravcomp="1">
-        <joint name="m_j0" range="-0.00820305 0.00820305" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
-        <joint name="m_j1" range="-0.00342085 0.0280998" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+        <joint name="m_j0" range="-0.47 0.47" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
+        <joint name="m_j1" range="-0.196 1.61" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
         <geom name="middle_0_geom" size="0.0125 0.027" pos="0 0 0.027" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
         <site name="kp_04"/>
         <body name="middle_1" pos="0 0 0.054" gravcomp="1">
-          <joint name="m_j2" range="-0.00303687 0.0298277" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+          <joint name="m_j2" range="-0.174 1.709" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
           <geom name="middle_1_geom" size="0.0125 0.0192" pos="0 0 0.0192" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
           <site name="kp_05"/>
           <body name="middle_2" pos="0 0 0.0384" gravcomp="1">
-            <joint name="m_j3" range="-0.0039619 0.0282394" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+            <joint name="m_j3" range="-0.227 1.618" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
             <geom name="middle_2_geom" size="0.0125 0.01935" pos="0 0 0.01935" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
             <site name="kp_06"/>
             <site name="kp_18" pos="0 0 0.04495"/>
@@ -66,16 +66,16 @@
         </body>
       </body>
       <body name="ring_0" pos="-0.0454 0 0.095" quat="0.999848 0 -0.0174524 0" gravcomp="1">
-        <joint name="r_j0" range="-0.00820305 0.00820305" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
-        <joint name="r_j1" range="-0.00342085 0.0280998" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+        <joint name="r_j0" range="-0.47 0.47" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
+        <joint name="r_j1" range="-0.196 1.61" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
         <geom name="ring_0_geom" size="0.0125 0.027" pos="0 0 0.027" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
         <site name="kp_10"/>
         <body name="ring_1" pos="0 0 0.054" gravcomp="1">
-          <joint name="r_j2" range="-0.00303687 0.0298277" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+          <joint name="r_j2" range="-0.174 1.709" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
           <geom name="ring_1_geom" size="0.0125 0.0192" pos="0 0 0.0192" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
           <site name="kp_11"/>
           <body name="ring_2" pos="0 0 0.0384" gravcomp="1">
-            <joint name="r_j3" range="-0.0039619 0.0282394" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
+            <joint name="r_j3" range="-0.227 1.618" armature="0.002" damping="0.02" axis="1 0 0" limited="true"/>
             <geom name="ring_2_geom" size="0.0125 0.01935" pos="0 0 0.01935" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1685.98"/>
             <site name="kp_12"/>
             <site name="kp_19" pos="0 0 0.04495"/>

@@ -12,16 +12,16 @@
       <geom name="palm_geom" size="0.042 0.014 0.053" pos="0 0 0.053" type="box" contype="2" rgba="0.2 0.2 0.22 1" density="1465.53"/>
       <site name="kp_00"/>
       <body name="thumb_0" pos="0.028 0.012 0.035" quat="0.579228 -0.40558 0.40558 -0.579228" gravcomp="1">
-        <joint name="t_yaw" range="0 0.0228289" armature="0.002" damping="0.02" limited="true"/>
-        <joint name="t_pitch" range="0 0.010472" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="t_yaw" range="0 1.308" armature="0.002" damping="0.02" limited="true"/>
+        <joint name="t_pitch" range="0 0.6" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="thumb_0_geom" size="0.009 0.011" pos="0 0 0.011" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
         <site name="kp_13"/>
         <body name="thumb_1" pos="0 0 0.022" gravcomp="1">
-          <joint name="t_intermediate" range="0 0.0139626" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="t_intermediate" range="0 0.8" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="thumb_1_geom" size="0.009 0.016" pos="0 0 0.016" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
           <site name="kp_14"/>
           <body name="thumb_2" pos="0 0 0.032" gravcomp="1">
-            <joint name="t_distal" range="0 0.00698132" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+            <joint name="t_distal" range="0 0.4" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
             <geom name="thumb_2_geom" size="0.009 0.014" pos="0 0 0.014" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
             <site name="kp_15"/>
             <site name="kp_16" pos="0 0 0.0325"/>
@@ -30,11 +30,11 @@
         </body>
       </body>
       <body name="index_0" pos="0.029 0 0.105" gravcomp="1">
-        <joint name="i_proximal" range="0 0.0256563" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="i_proximal" range="0 1.47" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="index_0_geom" size="0.0085 0.016" pos="0 0 0.016" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
         <site name="kp_01"/>
         <body name="index_1" pos="0 0 0.032" gravcomp="1">
-          <joint name="i_intermediate" range="0 0.0272271" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="i_intermediate" range="0 1.56" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="index_1_geom" size="0.0085 0.0225" pos="0 0 0.0225" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
           <site name="kp_02"/>
           <site name="kp_03" pos="0 0 0.02475"/>
@@ -43,11 +43,11 @@
         </body>
       </body>
       <body name="middle_0" pos="0.0097 0 0.105" gravcomp="1">
-        <joint name="m_proximal" range="0 0.0256563" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="m_proximal" range="0 1.47" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="middle_0_geom" size="0.0085 0.016" pos="0 0 0.016" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
         <site name="kp_04"/>
         <body name="middle_1" pos="0 0 0.032" gravcomp="1">
-          <joint name="m_intermediate" range="0 0.0272271" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="m_intermediate" range="0 1.56" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="middle_1_geom" size="0.0085 0.025" pos="0 0 0.025" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
           <site name="kp_05"/>
           <site name="kp_06" pos="0 0 0.0275"/>
@@ -56,11 +56,11 @@
         </body>
       </body>
       <body name="ring_0" pos="-0.0097 0 0.105" gravcomp="1">
-        <joint name="r_proximal" range="0 0.0256563" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="r_proximal" range="0 1.47" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="ring_0_geom" size="0.0085 0.016" pos="0 0 0.016" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
         <site name="kp_10"/>
         <body name="ring_1" pos="0 0 0.032" gravcomp="1">
-          <joint name="r_intermediate" range="0 0.0272271" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="r_intermediate" range="0 1.56" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="ring_1_geom" size="0.0085 0.0225" pos="0 0 0.0225" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
           <site name="kp_11"/>
           <site name="kp_12" pos="0 0 0.02475"/>
@@ -69,11 +69,11 @@
         </body>
       </body>
       <body name="pinky_0" pos="-0.029 0 0.105" gravcomp="1">
-        <joint name="p_proximal" range="0 0.0256563" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="p_proximal" range="0 1.47" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="pinky_0_geom" size="0.0085 0.014" pos="0 0 0.014" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
         <site name="kp_07"/>
         <body name="pinky_1" pos="0 0 0.028" gravcomp="1">
-          <joint name="p_intermediate" range="0 0.0272271" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="p_intermediate" range="0 1.56" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="pinky_1_geom" size="0.0085 0.019" pos="0 0 0.019" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="1465.53"/>
           <site name="kp_08"/>
           <site name="kp_09" pos="0 0 0.0209"/>

@@ -12,12 +12,12 @@
       <geom name="palm_geom" size="0.045 0.016 0.05" pos="0 0 0.05" type="box" contype="2" rgba="0.2 0.2 0.22 1" density="2370.11"/>
       <site name="kp_00"/>
       <body name="thumb_0" pos="0.032 0.014 0.03" quat="0.596368 -0.379928 0.379928 -0.596368" gravcomp="1">
-        <joint name="t_rot" range="0 0.0319395" armature="0.002" damping="0.02" limited="true"/>
-        <joint name="t_j1" range="-0.0122173 0.018326" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="t_rot" range="0 1.83" armature="0.002" damping="0.02" limited="true"/>
+        <joint name="t_j1" range="-0.7 1.05" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="thumb_0_geom" size="0.0105 0.015" pos="0 0 0.015" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
         <site name="kp_13"/>
         <body name="thumb_1" pos="0 0 0.03" gravcomp="1">
-          <joint name="t_j2" range="0 0.0274017" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="t_j2" range="0 1.57" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="thumb_1_geom" size="0.0105 0.0315" pos="0 0 0.0315" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
           <site name="kp_14"/>
           <site name="kp_15" pos="0 0 0.03465"/>
@@ -26,12 +26,12 @@
         </body>
       </body>
       <body name="index_0" pos="0.03 0 0.1" gravcomp="1">
-        <joint name="i_abd" range="-0.00296706 0.00296706" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
-        <joint name="i_j1" range="0 0.0335103" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="i_abd" range="-0.17 0.17" armature="0.002" damping="0.02" axis="0 1 0" limited="true"/>
+        <joint name="i_j1" range="0 1.92" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="index_0_geom" size="0.0095 0.0225" pos="0 0 0.0225" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
         <site name="kp_01"/>
         <body name="index_1" pos="0 0 0.045" gravcomp="1">
-          <joint name="i_j2" range="0 0.0335103" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="i_j2" range="0 1.92" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="index_1_geom" size="0.0095 0.025" pos="0 0 0.025" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
           <site name="kp_02"/>
           <site name="kp_03" pos="0 0 0.0275"/>
@@ -40,11 +40,11 @@
         </body>
       </body>
       <body name="middle_0" pos="0.01 0 0.1" gravcomp="1">
-        <joint name="m_j1" range="0 0.0335103" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="m_j1" range="0 1.92" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="middle_0_geom" size="0.0095 0.024" pos="0 0 0.024" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
         <site name="kp_04"/>
         <body name="middle_1" pos="0 0 0.048" gravcomp="1">
-          <joint name="m_j2" range="0 0.0335103" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="m_j2" range="0 1.92" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="middle_1_geom" size="0.0095 0.026" pos="0 0 0.026" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
           <site name="kp_05"/>
           <site name="kp_06" pos="0 0 0.0286"/>
@@ -53,11 +53,11 @@
         </body>
       </body>
       <body name="ring_0" pos="-0.01 0 0.1" gravcomp="1">
-        <joint name="r_j1" range="0 0.0335103" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="r_j1" range="0 1.92" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="ring_0_geom" size="0.0095 0.0225" pos="0 0 0.0225" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
         <site name="kp_10"/>
         <body name="ring_1" pos="0 0 0.045" gravcomp="1">
-          <joint name="r_j2" range="0 0.0335103" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="r_j2" range="0 1.92" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="ring_1_geom" size="0.0095 0.025" pos="0 0 0.025" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
           <site name="kp_11"/>
           <site name="kp_12" pos="0 0 0.0275"/>
@@ -66,11 +66,11 @@
         </body>
       </body>
       <body name="pinky_0" pos="-0.03 0 0.1" gravcomp="1">
-        <joint name="p_j1" range="0 0.0335103" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+        <joint name="p_j1" range="0 1.92" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
         <geom name="pinky_0_geom" size="0.0095 0.019" pos="0 0 0.019" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
         <site name="kp_07"/>
         <body name="pinky_1" pos="0 0 0.038" gravcomp="1">
-          <joint name="p_j2" range="0 0.0335103" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
+          <joint name="p_j2" range="0 1.92" armature="0.002" damping="0.02" axis="-1 0 0" limited="true"/>
           <geom name="pinky_1_geom" size="0.0095 0.022" pos="0 0 0.022" type="capsule" contype="2" rgba="0.35 0.35 0.4 1" density="2370.11"/>
           <site name="kp_08"/>
           <site name="kp_09" pos="0 0 0.0242"/>

@@ -256,6 +256,7 @@ def build_hand_spec(design: HandDesign, side: str = "right"):
     if side not in ("left", "right"):
         raise AssetError(f"hand side {side!r}: expected 'left' or 'right'")
     spec = mujoco.MjSpec()
+    spec.compiler.degree = False  # every angle here is in radians
     spec.modelname = f"{design.name}_{side}"
     palm = spec.worldbody.add_body()
     palm.name = "palm"

@@ -269,6 +269,7 @@ class ArticulatedObject:
         import mujoco
 
         spec = mujoco.MjSpec()
+        spec.compiler.degree = False  # every angle here is in radians
         spec.modelname = self.name
         self.add_to_body(spec.worldbody)
         return spec
@@ -326,8 +327,8 @@ def notebook() -> ArticulatedObject:
     # A4-sized spiral notebook: two covers of pages about the spine
     return ArticulatedObject(
         "notebook",
-        bottom=(_box((0.006, 0.0, -0.15), (0.21, 0.007, 0.15)), _zcyl((0.0, 0.0, 0.0), 0.006, 0.15)),
-        top=(_box((0.006, -0.007, -0.15), (0.21, 0.0, 0.15)),),
+        bottom=(_box((0.0, 0.0, -0.15), (0.21, 0.007, 0.15)), _zcyl((0.0, 0.0, 0.0), 0.0075, 0.15)),
+        top=(_box((0.0, -0.007, -0.15), (0.21, 0.0, 0.15)),),
         mass_bottom=0.16, mass_top=0.14, alpha_range=(0.0, 3.0),
         rgba_bottom=(0.15, 0.3, 0.6, 1.0), rgba_top=(0.2, 0.4, 0.75, 1.0),
     )
@@ -337,8 +338,8 @@ def waffleiron() -> ArticulatedObject:
     # round waffle iron: base with a handle, lid with a handle, hinged at the back rim
     return ArticulatedObject(
         "waffleiron",
-        bottom=(_ycyl((0.115, 0.04, 0.0), 0.11, 0.04), _box((0.225, 0.03, -0.025), (0.28, 0.05, 0.025))),
-        top=(_ycyl((0.115, -0.02, 0.0), 0.11, 0.02), _box((0.225, -0.03, -0.025), (0.28, -0.01, 0.025))),
+        bottom=(_ycyl((0.115, 0.04, 0.0), 0.11, 0.04), _box((0.215, 0.03, -0.025), (0.28, 0.05, 0.025))),
+        top=(_ycyl((0.115, -0.02, 0.0), 0.11, 0.02), _box((0.215, -0.03, -0.025), (0.28, -0.01, 0.025))),
         mass_bottom=0.7, mass_top=0.35, alpha_range=(0.0, 1.6),
         rgba_bottom=(0.15, 0.15, 0.15, 1.0), rgba_top=(0.3, 0.3, 0.32, 1.0),
     )

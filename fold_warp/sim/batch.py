@@ -94,9 +94,11 @@ class BatchSim:
             self.m.opt.warn_overflow = 0  # overflow goes to counters, not to a print per step
             self.d = mjw.put_data(model, mjd, nworld=self.nworld, nconmax=self.nconmax, njmax=self.njmax)
             tile = lambda a: wp.array(np.tile(np.asarray(a, np.float32), (self.nworld, 1)), dtype=float)  # noqa: E731
-            self._reset_qpos = tile(mjd.qpos)
-            self._reset_qvel = tile(np.zeros(model.nv))
-            self._reset_ctrl = tile(mjd.ctrl)
+            self._home = {"qpos": mjd.qpos.astype(np.float32).copy(), "qvel": np.zeros(model.nv, np.float32),
+                          "ctrl": mjd.ctrl.astype(np.float32).copy()}
+            self._reset_qpos = tile(self._home["qpos"])
+            self._reset_qvel = tile(self._home["qvel"])
+            self._reset_ctrl = tile(self._home["ctrl"])
             self._bad = wp.zeros(self.nworld, dtype=wp.bool)
             self._mask = wp.zeros(self.nworld, dtype=wp.bool)
             self._nan_count = wp.zeros(self.nworld, dtype=int)
@@ -193,11 +195,11 @@ class BatchSim:
             for arr, val, n, what in ((self._reset_qpos, qpos, self.mjm.nq, "qpos"),
                                       (self._reset_qvel, qvel, self.mjm.nv, "qvel"),
                                       (self._reset_ctrl, ctrl, self.mjm.nu, "ctrl")):
-                if val is not None:
-                    rows = np.broadcast_to(self._check_rows(val, n, what), (self.nworld, n))
-                    cur = arr.numpy()
-                    cur[mask_np] = rows[mask_np]
-                    arr.assign(cur)
+                val = self._home[what] if val is None else self._check_rows(val, n, what)
+                rows = np.broadcast_to(val, (self.nworld, n))
+                cur = arr.numpy()
+                cur[mask_np] = rows[mask_np]
+                arr.assign(cur)
             self._mask.assign(mask_np)
             from fold_warp.kernels.world_state import write_masked
 

@@ -113,6 +113,7 @@ def build_scene(hand: str = "allegro", obj: str | ArticulatedObject = "box", *, 
         raise AssetError("a user hand needs both --hand-mjcf PATH and --hand-spec YAML")
     obj = get_object(obj) if isinstance(obj, str) else obj
     spec = mujoco.MjSpec()
+    spec.compiler.degree = False  # every angle here is in radians
     spec.modelname = f"fold_{hand if hand_mjcf is None else Path(hand_mjcf).stem}_{obj.name}"
     spec.option.timestep = TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

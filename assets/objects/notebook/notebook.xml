@@ -4,11 +4,11 @@
   <worldbody>
     <body name="bottom">
       <joint name="root" type="free"/>
-      <geom name="bottom_0" size="0.102 0.0035 0.15" pos="0.108 0.0035 0" type="box" conaffinity="3" friction="0.8" rgba="0.15 0.3 0.6 1" density="346.074"/>
-      <geom name="bottom_1" size="0.006 0.15" type="cylinder" conaffinity="3" friction="0.8" rgba="0.15 0.3 0.6 1" density="346.074"/>
+      <geom name="bottom_0" size="0.105 0.0035 0.15" pos="0.105 0.0035 0" type="box" conaffinity="3" friction="0.8" rgba="0.15 0.3 0.6 1" density="323.877"/>
+      <geom name="bottom_1" size="0.0075 0.15" type="cylinder" conaffinity="3" friction="0.8" rgba="0.15 0.3 0.6 1" density="323.877"/>
       <body name="top">
-        <joint name="hinge" range="0 0.0523599" armature="0.0001" damping="0.02" axis="0 0 -1" limited="true"/>
-        <geom name="top_0" size="0.102 0.0035 0.15" pos="0.108 -0.0035 0" type="box" conaffinity="3" friction="0.8" rgba="0.2 0.4 0.75 1" density="326.797"/>
+        <joint name="hinge" range="0 3" armature="0.0001" damping="0.02" axis="0 0 -1" limited="true"/>
+        <geom name="top_0" size="0.105 0.0035 0.15" pos="0.105 -0.0035 0" type="box" conaffinity="3" friction="0.8" rgba="0.2 0.4 0.75 1" density="317.46"/>
       </body>
     </body>
   </worldbody>

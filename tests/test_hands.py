@@ -1,0 +1,115 @@
+import mujoco
+import numpy as np
+import pytest
+
+from fold_warp.assets.hands import HANDS, WRIST_JOINTS, build_hand_spec, get_design, load_user_hand
+from fold_warp.errors import AssetError
+
+# (actuated finger joints, finger joints, couplings) from the real hands' specs
+COUNTS = {"inspire": (6, 12, 6), "allegro": (16, 16, 0), "xhand": (12, 12, 0), "schunk": (9, 20, 11)}
+
+
+@pytest.mark.parametrize("hand", sorted(HANDS))
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_hand_counts(hand, side):
+    spec, info = build_hand_spec(get_design(hand), side)
+    m = spec.compile()
+    n_act, n_joint, n_eq = COUNTS[hand]
+    assert len(info.actuated_joints) == n_act and len(info.finger_joints) == n_joint
+    assert m.njnt == 6 + n_joint and m.nv == 6 + n_joint and m.nu == 6 + n_act and m.neq == n_eq
+    assert info.wrist_joints == list(WRIST_JOINTS)
+    assert [mujoco.mjtJoint(m.jnt_type[j]).name for j in range(6)] == ["mjJNT_SLIDE"] * 3 + ["mjJNT_HINGE"] * 3
+    assert len(info.fingertips) == (4 if hand == "allegro" else 5)
+    assert info.keypoint_sites[0] == "kp_00"
+    assert sum(k is not None for k in info.keypoint_sites) == (17 if hand == "allegro" else 21)
+    assert all(m.geom_contype[g] == 2 and m.geom_conaffinity[g] == 1 and m.geom_condim[g] >= 3 for g in range(m.ngeom))
+    assert 0.3 < m.body_subtreemass[1] < 1.5
+    # ranges are radians (regression: MjSpec's default compiler took them as degrees)
+    j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, info.actuated_joints[-1])
+    assert m.jnt_range[j][1] > 0.5
+
+
+def _tips_in_palm_frame(hand, side, q):
+    spec, info = build_hand_spec(get_design(hand), side)
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    d.qpos[6:] = q
+    mujoco.mj_kinematics(m, d)
+    sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in info.fingertips + [k for k in info.keypoint_sites if k]]
+    return d.site_xpos[sites]
+
+
+@pytest.mark.parametrize("hand", sorted(HANDS))
+def test_left_is_mirror_of_right(hand):
+    spec, _ = build_hand_spec(get_design(hand), "right")
+    m = spec.compile()
+    rng = np.random.default_rng(0)
+    lo, hi = m.jnt_range[6:].T
+    q = rng.uniform(lo, hi)
+    right = _tips_in_palm_frame(hand, "right", q)
+    left = _tips_in_palm_frame(hand, "left", q)
+    np.testing.assert_allclose(left, right * np.array([1.0, -1.0, 1.0]), atol=1e-6)
+    assert np.abs(right[:, 1]).max() > 1e-3  # the test would notice a missing mirror
+
+
+def test_couplings_follow_drivers():
+    spec, info = build_hand_spec(get_design("inspire"), "right")
+    m = spec.compile()
+    m.opt.gravity[:] = 0
+    d = mujoco.MjData(m)
+    a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "act_i_proximal")
+    d.ctrl[a] = 1.0
+    for _ in range(600):
+        mujoco.mj_step(m, d)
+    q = lambda n: d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]]  # noqa: E731
+    assert abs(q("i_proximal") - 1.0) < 0.05
+    assert abs(q("i_intermediate") - 1.06 * q("i_proximal")) < 1e-2
+    assert abs(q("m_proximal")) < 1e-3  # the other fingers stay open
+
+
+USER_HAND = """<mujoco><worldbody>
+<body name="base"><geom type="box" size=".04 .01 .05"/>
+  <body name="f1" pos="0 0 .05"><joint name="f1j" axis="1 0 0" range="0 1.5"/>
+    <geom type="capsule" fromto="0 0 0 0 0 .04" size=".008"/><site name="f1tip" pos="0 0 .045"/></body>
+  <body name="f2" pos=".02 0 .05" euler="0 30 0"><joint name="f2j" axis="1 0 0" range="0 1.5"/>
+    <geom type="capsule" fromto="0 0 0 0 0 .04" size=".008"/></body>
+</body></worldbody>
+<actuator><position joint="f1j" kp="2"/><position joint="f2j" kp="2"/></actuator></mujoco>"""
+
+
+def test_user_hand_with_added_wrist_and_mirror(tmp_path):
+    (tmp_path / "hand.xml").write_text(USER_HAND)
+    (tmp_path / "hand.yaml").write_text("root_body: base\nfingertips: [f1tip, f2]\nkeypoints: {16: f1tip}\n")
+    spec, info = load_user_hand(tmp_path / "hand.xml", tmp_path / "hand.yaml", "right")
+    m = spec.compile()
+    assert m.nv == 8 and m.nu == 8 and info.wrist_joints == list(WRIST_JOINTS)
+    assert info.fingertips == ["f1tip", "tip_f2"] and info.keypoint_sites[16] == "f1tip"
+    lspec, _ = load_user_hand(tmp_path / "hand.xml", tmp_path / "hand.yaml", "left")
+    lm = lspec.compile()
+    for mm in (m, lm):
+        mm.opt.gravity[:] = 0
+    dr, dl = mujoco.MjData(m), mujoco.MjData(lm)
+    dr.qpos[6:] = dl.qpos[6:] = [0.4, 0.9]
+    mujoco.mj_kinematics(m, dr)
+    mujoco.mj_kinematics(lm, dl)
+    np.testing.assert_allclose(dl.site_xpos, dr.site_xpos * [1, -1, 1], atol=1e-9)
+
+
+def test_user_hand_errors_name_the_problem(tmp_path):
+    (tmp_path / "hand.xml").write_text(USER_HAND)
+    (tmp_path / "bad.yaml").write_text("root_body: base\nfingertips: [f1tip, nosuchsite]\n")
+    with pytest.raises(AssetError, match="nosuchsite"):
+        load_user_hand(tmp_path / "hand.xml", tmp_path / "bad.yaml")
+    (tmp_path / "nokey.yaml").write_text("fingertips: [f1tip]\n")
+    with pytest.raises(AssetError, match="root_body"):
+        load_user_hand(tmp_path / "hand.xml", tmp_path / "nokey.yaml")
+    with pytest.raises(AssetError, match="does not exist"):
+        load_user_hand(tmp_path / "missing.xml", tmp_path / "bad.yaml")
+    (tmp_path / "wrist.yaml").write_text("root_body: base\nfingertips: [f1tip]\nwrist_joints: [a, b, c, d, e, f]\n")
+    with pytest.raises(AssetError, match="wrist_joints"):
+        load_user_hand(tmp_path / "hand.xml", tmp_path / "wrist.yaml")
+
+
+def test_unknown_hand_is_clear():
+    with pytest.raises(AssetError, match="unknown hand 'shadow'.*allegro.*--hand-mjcf"):
+        get_design("shadow")
