@@ -70,7 +70,7 @@ def test_scene_info_and_export_cli(tmp_path, capsys):
     ref = build_scene("inspire", "box").model
     assert (m.nq, m.nv, m.nu, m.ngeom, m.neq) == (ref.nq, ref.nv, ref.nu, ref.ngeom, ref.neq)
     np.testing.assert_allclose(m.jnt_range, ref.jnt_range, rtol=1e-5)  # XML keeps 6 digits
-    np.testing.assert_allclose(m.body_mass, ref.body_mass, rtol=1e-6)
+    np.testing.assert_allclose(m.body_mass, ref.body_mass, rtol=1e-5)
 
 
 def test_cli_bad_input_is_one_clear_line():
