@@ -174,14 +174,12 @@ def xhand() -> HandDesign:
         return _finger(
             name, (x, 0.0, 0.1), (lp, ld), 0.0095,
             [first + [Joint(f"{p}_j1", FLEX, (0.0, 1.92))], [Joint(f"{p}_j2", FLEX, (0.0, 1.92))]])
+    # the thumb's distal phalanx has no joint of its own: its second segment spans both phalanges
     thumb = _finger(
-        "thumb", (0.032, 0.014, 0.03), (0.03, 0.033, 0.03), 0.0105,
+        "thumb", (0.032, 0.014, 0.03), (0.03, 0.033 + 0.03), 0.0105,
         [[Joint("t_rot", TWIST, (0.0, 1.83)), Joint("t_j1", FLEX, (-0.7, 1.05))],
-         [Joint("t_j2", FLEX, (0.0, 1.57))], []],
+         [Joint("t_j2", FLEX, (0.0, 1.57))]],
         quat=_qmul(_q(ABD, 65), _q(TWIST, -90)))
-    # the thumb's last segment has no joint of its own: merge it into the second one
-    thumb = Finger(thumb.name, thumb.pos, thumb.quat,
-                   (thumb.segments[0], Segment(0.033 + 0.03, 0.0105, thumb.segments[1].joints)))
     return HandDesign("xhand", (0.045, 0.016, 0.05), (0.0, 0.0, 0.05), 1.1,
                       (thumb, f("index", 0.03, 0.045, 0.05, abd=True), f("middle", 0.01, 0.048, 0.052),
                        f("ring", -0.01, 0.045, 0.05), f("pinky", -0.03, 0.038, 0.044)), kp=2.5, kv=0.08)
