@@ -145,15 +145,22 @@ class BatchSim:
         mjw = self._mjw
         for _ in range(self.substeps):
             mjw.step(self.m, self.d)
-        from fold_warp.kernels.world_state import check_worlds, write_masked
+        from fold_warp.kernels.world_state import check_worlds
 
         d = self.d
         check_worlds(d.qpos, d.qvel, d.qacc, d.overflow, self._bad, self._nan_count, self._overflow_count)
         if self.reset_bad_worlds:
-            mjw.reset_data(self.m, d, reset=self._bad)
-            write_masked(self._bad, self._reset_qpos, d.qpos)
-            write_masked(self._bad, self._reset_qvel, d.qvel)
-            write_masked(self._bad, self._reset_ctrl, d.ctrl)
+            self._restore(self._bad)
+
+    def _restore(self, mask) -> None:
+        """Clear the Data of the worlds in `mask` (device bool array) and load their reset state."""
+        from fold_warp.kernels.world_state import write_masked
+
+        d = self.d
+        self._mjw.reset_data(self.m, d, reset=mask)
+        write_masked(mask, self._reset_qpos, d.qpos)
+        write_masked(mask, self._reset_qvel, d.qvel)
+        write_masked(mask, self._reset_ctrl, d.ctrl)
 
     def _current_key(self):
         return tuple(getattr(self.d, f).ptr for f in _GRAPH_FIELDS)
@@ -201,12 +208,7 @@ class BatchSim:
                 cur[mask_np] = rows[mask_np]
                 arr.assign(cur)
             self._mask.assign(mask_np)
-            from fold_warp.kernels.world_state import write_masked
-
-            self._mjw.reset_data(self.m, self.d, reset=self._mask)
-            write_masked(self._mask, self._reset_qpos, self.d.qpos)
-            write_masked(self._mask, self._reset_qvel, self.d.qvel)
-            write_masked(self._mask, self._reset_ctrl, self.d.ctrl)
+            self._restore(self._mask)
             self._mjw.forward(self.m, self.d)
 
     # ---------------------------------------------------------------- state access
