@@ -16,8 +16,8 @@ REPO_ASSETS = Path(__file__).resolve().parent.parent / "assets"
 QUICKSTART_STAGES = [
     ("assets: built-in hands, objects, bimanual scene", True),
     ("simulation check: batched MuJoCo-Warp vs C MuJoCo", True),
-    ("demonstrations: synthetic ARCTIC-format generator and loaders", False),
-    ("retargeting to the robot hands", False),
+    ("demonstrations: synthetic ARCTIC-format generator and loaders", True),
+    ("retargeting to the robot hands", True),
     ("hand imitator (stage 1 PPO)", False),
     ("offline field dataset and field encoder", False),
     ("residual policy with VOC curriculum (stage 2 PPO)", False),
@@ -75,6 +75,78 @@ def cmd_sim_check(args):
     _print(res, args.json)
 
 
+def _demo_kw(args) -> dict:
+    kw = {}
+    if args.format == "arctic":
+        if args.mano_dir:
+            kw["mano_dir"] = args.mano_dir
+        if args.processed_dir:
+            kw["processed_dir"] = args.processed_dir
+    return kw
+
+
+def _load_demo(args):
+    from fold_warp.data import load_demo
+
+    return load_demo(args.root, args.seq, format=args.format, **_demo_kw(args))
+
+
+def cmd_demo_synth(args):
+    from fold_warp.data.synthetic import write_arctic
+
+    objects = args.objects.split(",") if args.objects else None
+    seqs = args.sequences.split(",") if args.sequences else None
+    paths = write_arctic(args.out, objects=objects, seed=args.seed, sequences=seqs)
+    n = len({p.name for p in paths if p.name.endswith(".object.npy")})
+    print(f"wrote {n} sequences ({len(paths)} files) under {args.out} (ARCTIC layout, seed {args.seed})")
+
+
+def cmd_demo_info(args):
+    info = _load_demo(args).summary()
+    _print(info, args.json)
+
+
+def cmd_demo_plot(args):
+    from fold_warp.data.plot import plot_demo
+
+    out = plot_demo(_load_demo(args), args.out)
+    print(f"wrote {out}")
+
+
+def cmd_demo_tasks(args):
+    from fold_warp.data.clips import list_tasks
+
+    tasks = [t.to_dict() for t in list_tasks()]
+    if args.json:
+        print(json.dumps(tasks, indent=2))
+    else:
+        for t in tasks:
+            end = "end" if t["end"] is None else t["end"]
+            print(f"{t['name']:<32} {t['label']:<16} {t['group']:<10} {t['sequence']} [{t['start']}, {end})")
+
+
+def cmd_retarget(args):
+    from fold_warp.data.clips import load_clip
+    from fold_warp.retarget import RetargetConfig, retarget
+    from fold_warp.sim.scene import build_scene
+
+    clip = load_clip(args.task, args.root, format=args.format, **_demo_kw(args))
+    scene = build_scene(args.hand, clip.task.object, hand_mjcf=args.hand_mjcf, hand_spec=args.hand_spec)
+    ref = retarget(scene, clip, RetargetConfig(), progress=not args.json)
+    ref.save(args.out)
+    keys = ("fingertip_err_mm_mean", "fingertip_err_mm_max", "penetration_mm_max", "joint_limit_violations", "frames")
+    res = {k: ref.metrics[k] for k in keys}
+    res.update(out=str(args.out), hand=ref.hand, task=ref.task, repaired_frames=ref.metrics["repaired_frames"])
+    _print(res, args.json)
+
+
+def _add_demo_args(p):
+    p.add_argument("--root", required=True, help="demo root: ARCTIC layout (raw_seqs/, meta/) or DexMachina folder")
+    p.add_argument("--format", default="arctic", choices=["arctic", "dexmachina"])
+    p.add_argument("--mano-dir", default=None, help="your MANO model folder (finger keypoints via smplx)")
+    p.add_argument("--processed-dir", default=None, help="ARCTIC processed/seqs folder (world joints)")
+
+
 def cmd_quickstart(args):
     from fold_warp.sim.check import sim_check
 
@@ -116,6 +188,35 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda if available)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=cmd_sim_check)
+
+    dm = sub.add_parser("demo", help="demonstrations").add_subparsers(dest="sub", required=True)
+    ds = dm.add_parser("synth", help="write synthetic demonstrations in ARCTIC's layout")
+    ds.add_argument("--out", required=True)
+    ds.add_argument("--objects", default=None, help="comma-separated built-in objects (default: all)")
+    ds.add_argument("--sequences", default=None, help="comma-separated sequences, e.g. s01/box_use_01")
+    ds.add_argument("--seed", type=int, default=0)
+    ds.set_defaults(func=cmd_demo_synth)
+    di = dm.add_parser("info", help="summary of one sequence")
+    _add_demo_args(di)
+    di.add_argument("--seq", required=True, help="e.g. s01/box_use_01")
+    di.add_argument("--json", action="store_true")
+    di.set_defaults(func=cmd_demo_info)
+    dp = dm.add_parser("plot", help="PNG of object trajectory, articulation and hand-object distances")
+    _add_demo_args(dp)
+    dp.add_argument("--seq", required=True)
+    dp.add_argument("--out", required=True, help="PNG path")
+    dp.set_defaults(func=cmd_demo_plot)
+    dt = dm.add_parser("tasks", help="the task configs (paper clips)")
+    dt.add_argument("--json", action="store_true")
+    dt.set_defaults(func=cmd_demo_tasks)
+
+    rt = sub.add_parser("retarget", help="human demo -> robot hand references (.npz)")
+    _add_hand_args(rt)
+    _add_demo_args(rt)
+    rt.add_argument("--task", required=True, help="task name, e.g. box-30-230-s01-use_01, or a YAML path")
+    rt.add_argument("--out", required=True, help="reference .npz")
+    rt.add_argument("--json", action="store_true")
+    rt.set_defaults(func=cmd_retarget)
 
     q = sub.add_parser("quickstart", help="run the whole pipeline on the embedded synthetic default")
     q.add_argument("--out", default="runs/quickstart")

@@ -15,3 +15,7 @@ class AssetError(FoldError):
 
 class SimulationError(FoldError):
     """A simulator call got arrays of the wrong shape/dtype/device, or the state is unusable."""
+
+
+class DataError(FoldError):
+    """A demonstration, clip or reference file is missing, mis-shaped, non-finite or in the wrong units."""

@@ -1,0 +1,12 @@
+# CHORD-comparison sequence, complete (725 source frames, no cropping). CHORD evaluates at 20 Hz
+# with motion_speed 0.5 (1 + 2 (T - 1) / 3 states); fold_warp keeps its 60 Hz control and plays the
+# demonstration at the same speed.
+name: s07_box_grab_01
+label: s07_box_grab_01
+group: chord
+object: box
+sequence: s07/box_grab_01
+start: 0
+end: null
+motion_speed: 0.5
+source_frames: 725
