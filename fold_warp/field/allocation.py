@@ -1,0 +1,347 @@
+"""Force allocation: the paper's QP (eq. 6, Alg. 1) over batches of worlds, two back-ends.
+
+``allocate(anchor_pos, anchor_normal, mask, wrench)`` returns per-anchor forces (object frame) whose
+resultant fits the wrench: min 0.5 ||G f - w||^2 + 0.5 lam ||f||^2 with masked anchors fixed to zero
+and every active anchor's force in its admissible set P_k (``admissible_set``: 0 <= n.f <= fmax and
+the 4-facet friction pyramid |t_i.f| <= mu n.f).
+
+- ``solver="warp"``: the batched interior-point solver in `fold_warp.kernels.qp` (one thread per
+  world, FP64, runs on CPU or GPU, fixed iteration budget, certified duality gap per world);
+- ``solver="proxsuite"``: the reference, ProxSuite's dense BatchQP solved in parallel over the CPU
+  threads, tight tolerances, status checked on every QP (ProxSuite's false PRIMAL_INFEASIBLE on
+  these problems is avoided by tightening eps_primal_inf).
+
+Anchor normals point into the object (a pushing force has n.f > 0). f = 0 is always feasible, so an
+unreachable wrench gets the best constrained fit; a world with no active anchor gets a zero field;
+a world with non-finite inputs gets a zero field and status 2 (counted, never silently used).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from fold_warp.errors import FoldError
+
+MU, FMAX, LAM = 0.5, 100.0, 1e-4
+STATUS = {0: "solved", 1: "iteration budget reached", 2: "non-finite input", 3: "no active anchor",
+          4: "solver failed"}
+
+
+class AllocationError(FoldError):
+    """Bad inputs to the force allocation (shapes, units, non-unit normals) or a failed solve."""
+
+
+def tangent_basis(normal: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) columns (n, t1, t2): t1 = n x e / |n x e| with e the coordinate axis least aligned
+    with n (ties go to the lower axis index), t2 = n x t1. The solvers use exactly this function."""
+    n = np.asarray(normal, dtype=np.float64)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    a = np.abs(n)
+    idx = np.zeros(n.shape[:-1], dtype=int)
+    idx = np.where((a[..., 1] < a[..., 0]) & (a[..., 1] <= a[..., 2]), 1, idx)
+    idx = np.where((a[..., 2] < a[..., 0]) & (a[..., 2] < a[..., 1]), 2, idx)
+    e = np.eye(3)[idx]
+    t1 = np.cross(n, e)
+    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
+    t2 = np.cross(n, t1)
+    return np.stack([n, t1, t2], axis=-1)
+
+
+def admissible_set(anchor_normal, mu: float = MU, fmax: float = FMAX):
+    """Per-anchor linear rows of P_k: C (..., 5, 3), lower (..., 5), upper (..., 5), with
+    lower <= C f <= upper: row 0 = n (0 .. fmax), rows 1-4 = +-t1 - mu n, +-t2 - mu n (-inf .. 0)."""
+    R = tangent_basis(anchor_normal)
+    n, t1, t2 = R[..., 0], R[..., 1], R[..., 2]
+    C = np.stack([n, t1 - mu * n, -t1 - mu * n, t2 - mu * n, -t2 - mu * n], axis=-2)
+    shape = C.shape[:-1]
+    lower = np.full(shape, -np.inf)
+    upper = np.zeros(shape)
+    lower[..., 0], upper[..., 0] = 0.0, fmax
+    return C, lower, upper
+
+
+def wrench_matrix(anchor_pos) -> np.ndarray:
+    """G (..., 6, 3N): anchor forces -> total force and torque about the object-frame origin."""
+    p = np.asarray(anchor_pos, dtype=np.float64)
+    N = p.shape[-2]
+    G = np.zeros(p.shape[:-2] + (6, 3 * N))
+    eye = np.eye(3)
+    for j in range(3):
+        G[..., j, j::3] = 1.0
+        t = np.cross(p, eye[j])  # c x e_j, (..., N, 3)
+        for i in range(3):
+            G[..., 3 + i, j::3] = t[..., i]
+    return G
+
+
+def objective(forces, anchor_pos, wrench, lam: float = LAM) -> np.ndarray:
+    """(B,) 0.5 ||G f - w||^2 + 0.5 lam ||f||^2 (NumPy reference)."""
+    f = np.asarray(forces, np.float64)
+    p = np.asarray(anchor_pos, np.float64)
+    res = np.concatenate([f.sum(-2), np.cross(p, f).sum(-2)], -1) - np.asarray(wrench, np.float64)
+    return 0.5 * (res ** 2).sum(-1) + 0.5 * lam * (f ** 2).sum((-1, -2))
+
+
+def violation(forces, anchor_normal, mask, mu: float = MU, fmax: float = FMAX) -> np.ndarray:
+    """(B,) worst violation of P_k over active anchors, and |f| over masked ones (N)."""
+    C, lo, hi = admissible_set(anchor_normal, mu, fmax)
+    cf = np.einsum("...ij,...j->...i", C, np.asarray(forces, np.float64))
+    v = np.maximum(np.maximum(lo - cf, cf - hi), 0.0).max(-1)
+    masked = np.linalg.norm(forces, axis=-1)
+    m = np.asarray(mask, bool)
+    return np.where(m, v, masked).max(-1)
+
+
+@dataclass
+class AllocationInfo:
+    status: np.ndarray  # (B,) int, see STATUS
+    iterations: np.ndarray  # (B,)
+    objective: np.ndarray  # (B,)
+    gap: np.ndarray  # (B,) duality-gap certificate (warp) / ProxSuite's duality gap
+
+    @property
+    def n_nonfinite(self) -> int:
+        return int((self.status == 2).sum())
+
+
+def _check_inputs(anchor_pos, anchor_normal, mask, wrench):
+    try:
+        p = np.asarray(anchor_pos, np.float64)
+        n = np.asarray(anchor_normal, np.float64)
+        m = np.asarray(mask).astype(bool)
+        w = np.asarray(wrench, np.float64)
+    except (TypeError, ValueError) as e:
+        raise AllocationError(f"allocate: inputs must be numeric arrays: {e}") from e
+    if p.ndim != 3 or p.shape[-1] != 3:
+        raise AllocationError(f"allocate: anchor_pos must be (B, N, 3), got {p.shape}")
+    B, N, _ = p.shape
+    if n.shape != (B, N, 3):
+        raise AllocationError(f"allocate: anchor_normal must be (B, N, 3) = {(B, N, 3)}, got {n.shape}")
+    if m.shape != (B, N):
+        raise AllocationError(f"allocate: mask must be (B, N) = {(B, N)}, got {m.shape}")
+    if w.shape != (B, 6):
+        raise AllocationError(f"allocate: wrench must be (B, 6) = {(B, 6)}, got {w.shape}")
+    norms = np.linalg.norm(n, axis=-1)
+    ok = np.isfinite(norms) & m
+    if ok.any() and np.abs(norms[ok] - 1.0).max() > 1e-3:
+        raise AllocationError(f"allocate: anchor_normal must be unit vectors (norms span "
+                              f"[{norms[ok].min():.4f}, {norms[ok].max():.4f}])")
+    fin = np.isfinite(p).all(-1)
+    if (m & fin).any() and np.abs(p[m & fin]).max() > 5.0:
+        raise AllocationError(f"allocate: anchor positions reach {np.abs(p[m & fin]).max():.1f} m from the object "
+                              "origin; expected metres in the object frame (millimetres?)")
+    return p, n, m, w
+
+
+def _to_input_type(like, arr):
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a dependency
+        return arr
+    if isinstance(like, torch.Tensor):
+        dtype = like.dtype if like.dtype.is_floating_point else torch.float32
+        return torch.as_tensor(arr, dtype=dtype, device=like.device)
+    return arr
+
+
+class WarpAllocator:
+    """The `warp` back-end for a fixed batch shape: device arrays reused across calls (warm start,
+    graph capture). ``solve_arrays`` works on Warp arrays directly (the simulator's hot path)."""
+
+    def __init__(self, nworld: int, nanchor: int, device: str | None = None, mu=MU, fmax=FMAX, lam=LAM,
+                 max_iter: int = 30, tol: float = 1e-10):
+        from fold_warp.kernels import qp
+        from fold_warp.sim.batch import init_warp, resolve_device
+
+        wp = init_warp()
+        self.device = resolve_device(device)
+        self.nworld, self.nanchor = nworld, nanchor
+        self.mu, self.fmax, self.lam, self.max_iter, self.tol = mu, fmax, lam, max_iter, tol
+        self.work = qp.alloc_work(nworld, nanchor, self.device)
+        self.pos = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
+        self.nrm = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
+        self.mask = wp.zeros((nworld, nanchor), dtype=wp.int32, device=self.device)
+        self.wrench = wp.zeros(nworld, dtype=qp.vec6d, device=self.device)
+        self.forces = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
+        self.info = wp.zeros(nworld, dtype=qp.vec4d, device=self.device)
+        self.status = wp.zeros(nworld, dtype=wp.int32, device=self.device)
+        self._warm_ok = False
+
+    def solve_arrays(self, warm: bool = False) -> None:
+        """Solve with the data already in self.pos/nrm/mask/wrench (device arrays)."""
+        from fold_warp.kernels import qp
+
+        qp.allocate_ipm(self.pos, self.nrm, self.mask, self.wrench, self.mu, self.fmax, self.lam, self.max_iter,
+                        self.tol, int(warm and self._warm_ok), self.work, self.forces, self.info, self.status)
+        self._warm_ok = True
+
+    def __call__(self, p, n, m, w, warm: bool = False):
+        import warp as wp
+
+        from fold_warp.kernels import qp
+
+        self.pos.assign(wp.array(p, dtype=wp.vec3d, device=self.device))
+        self.nrm.assign(wp.array(n, dtype=wp.vec3d, device=self.device))
+        self.mask.assign(wp.array(m.astype(np.int32), dtype=wp.int32, device=self.device))
+        self.wrench.assign(wp.array(w, dtype=qp.vec6d, device=self.device))
+        self.solve_arrays(warm)
+        info = self.info.numpy()
+        return self.forces.numpy(), AllocationInfo(self.status.numpy().copy(), info[:, 0].astype(int), info[:, 3],
+                                                   info[:, 2])
+
+
+class ProxSuiteAllocator:
+    """The `proxsuite` back-end: dense QPs over the active anchors, solved in parallel on the CPU."""
+
+    def __init__(self, mu=MU, fmax=FMAX, lam=LAM, eps_abs: float = 1e-9, max_iter: int = 10000,
+                 threads: int | None = None, basis: str = "identity"):
+        if basis not in ("identity", "edges"):
+            raise AllocationError(f"proxsuite basis {basis!r}: expected 'identity' or 'edges'")
+        self.mu, self.fmax, self.lam, self.eps_abs, self.max_iter = mu, fmax, lam, eps_abs, max_iter
+        self.threads = threads or os.cpu_count() or 1
+        self.basis = basis
+        self._prev = {}  # world -> (active index bytes, x, y, z) for warm starts
+
+    def _edges(self, R):
+        """(k, 3, 4) friction-pyramid edge basis n + mu (+-t1 +-t2): the same P_k as the facets."""
+        n, t1, t2 = R[..., 0], R[..., 1], R[..., 2]
+        e = [n + self.mu * (s1 * t1 + s2 * t2) for s1 in (1, -1) for s2 in (1, -1)]
+        return np.stack(e, axis=-1)
+
+    def build(self, p, n, m, w):
+        """Per world (H, g, C, l, u, active, Bk) of the QP over the active anchors."""
+        out = []
+        for b in range(len(p)):
+            act = np.flatnonzero(m[b])
+            if not len(act) or not (np.isfinite(p[b, act]).all() and np.isfinite(n[b, act]).all()
+                                    and np.isfinite(w[b]).all()):
+                out.append(None)
+                continue
+            G = wrench_matrix(p[b, act])
+            C, lo, hi = admissible_set(n[b, act], self.mu, self.fmax)
+            k = len(act)
+            Cb = np.zeros((5 * k, 3 * k))
+            for i in range(k):
+                Cb[5 * i:5 * i + 5, 3 * i:3 * i + 3] = C[i]
+            lo, hi = lo.reshape(-1), hi.reshape(-1)
+            Bk = None
+            if self.basis == "edges":
+                E = self._edges(tangent_basis(n[b, act]))  # (k, 3, 4)
+                Bk = np.zeros((3 * k, 4 * k))
+                for i in range(k):
+                    Bk[3 * i:3 * i + 3, 4 * i:4 * i + 4] = E[i]
+                GB = G @ Bk
+                H = GB.T @ GB + self.lam * Bk.T @ Bk
+                g = -GB.T @ w[b]
+                # xi >= 0 and sum(xi) <= fmax per anchor (n . e_j = 1)
+                Cb = np.zeros((5 * k, 4 * k))
+                lo, hi = np.zeros(5 * k), np.zeros(5 * k)
+                for i in range(k):
+                    Cb[5 * i:5 * i + 4, 4 * i:4 * i + 4] = np.eye(4)
+                    Cb[5 * i + 4, 4 * i:4 * i + 4] = 1.0
+                    hi[5 * i:5 * i + 4] = np.inf
+                    hi[5 * i + 4] = self.fmax
+                lo[np.isinf(lo)] = -1e30
+                hi[np.isinf(hi)] = 1e30
+            else:
+                H = G.T @ G + self.lam * np.eye(3 * k)
+                g = -G.T @ w[b]
+                lo = np.where(np.isinf(lo), -1e30, lo)
+            out.append((H, g, Cb, lo, hi, act, Bk))
+        return out
+
+    def __call__(self, p, n, m, w, warm: bool = False):
+        from proxsuite import proxqp
+
+        B, N, _ = p.shape
+        probs = self.build(p, n, m, w)
+        forces = np.zeros((B, N, 3))
+        status = np.zeros(B, dtype=int)
+        iters = np.zeros(B, dtype=int)
+        gap = np.zeros(B)
+        qps = proxqp.dense.BatchQP()
+        idx = []
+        for b, pr in enumerate(probs):
+            if pr is None:
+                status[b] = 3 if not m[b].any() else 2
+                continue
+            H, g, C, lo, hi, act, _ = pr
+            qp = qps.init_qp_in_place(H.shape[0], 0, C.shape[0])
+            s = qp.settings
+            s.eps_abs, s.eps_rel, s.eps_primal_inf, s.eps_dual_inf = self.eps_abs, 0.0, 1e-14, 1e-14
+            s.max_iter = self.max_iter
+            s.verbose = False
+            qp.init(H, g, None, None, C, lo, hi)
+            prev = self._prev.get(b)
+            if warm and prev is not None and prev[0] == act.tobytes() and len(prev[1]) == H.shape[0]:
+                s.initial_guess = proxqp.InitialGuess.WARM_START
+                idx.append((b, pr, (prev[1], prev[2], prev[3])))
+            else:
+                s.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
+                idx.append((b, pr, None))
+        if not idx:
+            return forces, AllocationInfo(status, iters, np.zeros(B), gap)
+        # OMP_NUM_THREADS unset oversubscribes small machines; threads go to solve_in_parallel
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        for i, (_, _, guess) in enumerate(idx):
+            if guess is not None:
+                qps.get(i).solve(*guess)
+        cold = [i for i, (_, _, guess) in enumerate(idx) if guess is None]
+        if cold:
+            if len(cold) == len(idx):
+                proxqp.dense.solve_in_parallel(qps, num_threads=self.threads)
+            else:
+                for i in cold:
+                    qps.get(i).solve()
+        solved = proxqp.QPSolverOutput.PROXQP_SOLVED
+        for i, (b, pr, _) in enumerate(idx):
+            qp = qps.get(i)
+            res = qp.results
+            H, g, C, lo, hi, act, Bk = pr
+            x = np.asarray(res.x)
+            f = (Bk @ x) if Bk is not None else x
+            forces[b, act] = f.reshape(-1, 3)
+            iters[b] = res.info.iter
+            gap[b] = res.info.duality_gap
+            status[b] = 0 if res.info.status == solved else 4
+            self._prev[b] = (act.tobytes(), x.copy(), np.asarray(res.y).copy(), np.asarray(res.z).copy())
+        return forces, AllocationInfo(status, iters, objective(forces, p, w, self.lam), gap)
+
+    @staticmethod
+    def kkt_residual(H, g, C, lo, hi, x, z) -> float:
+        """Independent check of a ProxSuite answer: stationarity, feasibility, complementarity."""
+        stat = np.abs(H @ x + g + C.T @ z).max()
+        cx = C @ x
+        feas = np.maximum(np.maximum(lo - cx, cx - hi), 0).max()
+        comp = np.abs(np.where(z > 0, z * (hi - cx), np.where(z < 0, z * (lo - cx), 0.0))).max()
+        return float(max(stat, feas, comp))
+
+
+_WARP_CACHE = {}
+
+
+def allocate(anchor_pos, anchor_normal, mask, wrench, *, mu: float = MU, fmax: float = FMAX, lam: float = LAM,
+             solver: str = "warp", device: str | None = None, max_iter: int | None = None, return_info: bool = False):
+    """Forces (B, N, 3) in the object frame for anchors (B, N, 3), inward normals (B, N, 3), mask
+    (B, N) and wrenches (B, 6) [force N; torque N m about the object origin]. NumPy or torch in, the
+    same type out (torch keeps its device and float dtype)."""
+    p, n, m, w = _check_inputs(anchor_pos, anchor_normal, mask, wrench)
+    if not (mu > 0 and fmax > 0 and lam > 0):
+        raise AllocationError(f"allocate: mu, fmax and lam must be positive (got {mu}, {fmax}, {lam})")
+    if solver == "warp":
+        key = (p.shape[0], p.shape[1], device, mu, fmax, lam, max_iter)
+        alloc = _WARP_CACHE.get(key)
+        if alloc is None:
+            alloc = WarpAllocator(p.shape[0], p.shape[1], device, mu, fmax, lam, max_iter or 30)
+            _WARP_CACHE.clear()
+            _WARP_CACHE[key] = alloc
+        f, info = alloc(p, n, m, w)
+    elif solver == "proxsuite":
+        f, info = ProxSuiteAllocator(mu, fmax, lam, max_iter=max_iter or 10000)(p, n, m, w)
+    else:
+        raise AllocationError(f"allocate: solver {solver!r}; expected 'warp' or 'proxsuite'")
+    out = _to_input_type(anchor_pos, f)
+    return (out, info) if return_info else out

@@ -1,0 +1,521 @@
+"""Batched force-allocation QP: assembly (paper Alg. 1) and a structure-exploiting interior-point
+solver, one thread per world, FP64.
+
+Problem per world (object frame), k = active anchors (mask != 0):
+
+    min_f  0.5 ||G f - w||^2 + 0.5 lam ||f||^2     G_a = [I3; [c_a]x]
+    s.t.   f_a = 0                     for masked anchors
+           0 <= n_a . f_a <= fmax,  |t1_a . f_a| <= mu n_a . f_a,  |t2_a . f_a| <= mu n_a . f_a
+
+Each anchor's force is written in its local frame R_a = [n, t1, t2] (x_a = R_a^T f_a), where every
+anchor has the same five rows A x <= b (x_n <= fmax and the four facets; x_n >= 0 is implied).
+The tangents are a fixed function of the normal (`tangent_basis`: t1 = n x e / |n x e| with e the
+coordinate axis least aligned with n, ties to the lower index; t2 = n x t1).
+
+Solver: primal-dual Mehrotra predictor-corrector. The Newton matrix blockdiag(K_a) + M^T M
+(M = G R, rank 6) is inverted by Woodbury with k arrow-shaped 3x3 block inverses (a formula that
+never subtracts large numbers) and one 6x6 Cholesky, plus one step of iterative refinement: O(k)
+per iteration. After the last iteration the dual point nu = G f - w gives the exactly feasible
+primal f(nu) = P_K(-G^T nu / lam) (closed-form projection onto each truncated pyramid) and the
+certified duality gap 0.5 ||G f(nu) - w - nu||^2; the better of f(nu) and the projected
+interior-point iterate is returned. Masked anchors get exactly zero. A world with no active anchor
+gets a zero field; a world whose inputs are not finite gets a zero field and status 2.
+
+Per world `info` = (iterations, complementarity mu, duality-gap certificate, objective) and
+`status` = 0 solved, 1 iteration budget reached, 2 non-finite input, 3 no active anchor.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+vec5d = wp.types.vector(length=5, dtype=wp.float64)
+vec6d = wp.types.vector(length=6, dtype=wp.float64)
+mat66d = wp.types.matrix(shape=(6, 6), dtype=wp.float64)
+vec4d = wp.types.vector(length=4, dtype=wp.float64)
+
+
+@wp.func
+def tangent_basis(n: wp.vec3d) -> wp.mat33d:
+    """Columns (n, t1, t2): t1 = n x e normalised, e the axis least aligned with n; t2 = n x t1."""
+    ax = wp.abs(n[0])
+    ay = wp.abs(n[1])
+    az = wp.abs(n[2])
+    e = wp.vec3d(wp.float64(1.0), wp.float64(0.0), wp.float64(0.0))
+    if ay < ax and ay <= az:
+        e = wp.vec3d(wp.float64(0.0), wp.float64(1.0), wp.float64(0.0))
+    elif az < ax and az < ay:
+        e = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(1.0))
+    t1 = wp.normalize(wp.cross(n, e))
+    t2 = wp.cross(n, t1)
+    return wp.mat33d(n[0], t1[0], t2[0], n[1], t1[1], t2[1], n[2], t1[2], t2[2])
+
+
+@wp.func
+def a_mul(x: wp.vec3d, mu: wp.float64) -> vec5d:
+    return vec5d(x[0], x[1] - mu * x[0], -x[1] - mu * x[0], x[2] - mu * x[0], -x[2] - mu * x[0])
+
+
+@wp.func
+def at_mul(v: vec5d, mu: wp.float64) -> wp.vec3d:
+    return wp.vec3d(v[0] - mu * (v[1] + v[2] + v[3] + v[4]), v[1] - v[2], v[3] - v[4])
+
+
+@wp.func
+def b_vec(fmax: wp.float64) -> vec5d:
+    z = wp.float64(0.0)
+    return vec5d(fmax, z, z, z, z)
+
+
+@wp.func
+def m_mul(R: wp.mat33d, c: wp.vec3d, x: wp.vec3d) -> vec6d:
+    f = R * x
+    t = wp.cross(c, f)
+    return vec6d(f[0], f[1], f[2], t[0], t[1], t[2])
+
+
+@wp.func
+def mt_mul(R: wp.mat33d, c: wp.vec3d, v: vec6d) -> wp.vec3d:
+    vf = wp.vec3d(v[0], v[1], v[2])
+    vt = wp.vec3d(v[3], v[4], v[5])
+    return wp.transpose(R) * (vf + wp.cross(vt, c))
+
+
+@wp.func
+def k_inv(s: vec5d, z: vec5d, lam: wp.float64, mu: wp.float64) -> wp.mat33d:
+    """Inverse of K = lam I + A^T diag(z/s) A (arrow shaped), without cancellation."""
+    d0 = z[0] / s[0]
+    d1 = z[1] / s[1]
+    d2 = z[2] / s[2]
+    d3 = z[3] / s[3]
+    d4 = z[4] / s[4]
+    dp = lam + d1 + d2
+    ep = lam + d3 + d4
+    b = -mu * (d1 - d2)
+    c = -mu * (d3 - d4)
+    alpha = lam + d0 + mu * mu * (lam * (d1 + d2) + wp.float64(4.0) * d1 * d2) / dp \
+        + mu * mu * (lam * (d3 + d4) + wp.float64(4.0) * d3 * d4) / ep
+    ia = wp.float64(1.0) / alpha
+    i01 = -b / (dp * alpha)
+    i02 = -c / (ep * alpha)
+    i11 = wp.float64(1.0) / dp + b * b / (dp * dp * alpha)
+    i22 = wp.float64(1.0) / ep + c * c / (ep * ep * alpha)
+    i12 = b * c / (dp * ep * alpha)
+    return wp.mat33d(ia, i01, i02, i01, i11, i12, i02, i12, i22)
+
+
+@wp.func
+def k_mul(s: vec5d, z: vec5d, lam: wp.float64, mu: wp.float64, x: wp.vec3d) -> wp.vec3d:
+    ax = a_mul(x, mu)
+    d = vec5d(z[0] / s[0] * ax[0], z[1] / s[1] * ax[1], z[2] / s[2] * ax[2], z[3] / s[3] * ax[3], z[4] / s[4] * ax[4])
+    return lam * x + at_mul(d, mu)
+
+
+@wp.func
+def skew(c: wp.vec3d) -> wp.mat33d:
+    z = wp.float64(0.0)
+    return wp.mat33d(z, -c[2], c[1], c[2], z, -c[0], -c[1], c[0], z)
+
+
+@wp.func
+def project_pyramid(p: wp.vec3d, mu: wp.float64, fmax: wp.float64) -> wp.vec3d:
+    """Euclidean projection onto {0 <= x_n <= fmax, |x_t1| <= mu x_n, |x_t2| <= mu x_n} (local)."""
+    a1 = wp.abs(p[1])
+    a2 = wp.abs(p[2])
+    lo = wp.min(a1, a2)
+    hi = wp.max(a1, a2)
+    # 1-D convex problem in x_n: both tangents clipped, only the larger clipped, none clipped
+    xn = (p[0] + mu * (lo + hi)) / (wp.float64(1.0) + wp.float64(2.0) * mu * mu)
+    if mu * xn >= lo:
+        xn = (p[0] + mu * hi) / (wp.float64(1.0) + mu * mu)
+        if mu * xn >= hi:
+            xn = p[0]
+    xn = wp.clamp(xn, wp.float64(0.0), fmax)
+    lim = mu * xn
+    return wp.vec3d(xn, wp.clamp(p[1], -lim, lim), wp.clamp(p[2], -lim, lim))
+
+
+@wp.func
+def chol6(A: mat66d) -> mat66d:
+    L = mat66d()
+    for j in range(6):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        d = wp.sqrt(wp.max(s, wp.float64(1e-300)))
+        L[j, j] = d
+        for i in range(j + 1, 6):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    return L
+
+
+@wp.func
+def chol6_solve(L: mat66d, b: vec6d) -> vec6d:
+    y = vec6d()
+    for i in range(6):
+        t = b[i]
+        for k in range(i):
+            t -= L[i, k] * y[k]
+        y[i] = t / L[i, i]
+    x = vec6d()
+    for ii in range(6):
+        i = 5 - ii
+        t = y[i]
+        for k in range(i + 1, 6):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
+    return x
+
+
+@wp.func
+def max_step(v: vec5d, dv: vec5d, alpha: wp.float64) -> wp.float64:
+    a = alpha
+    for i in range(5):
+        if dv[i] < wp.float64(0.0):
+            a = wp.min(a, -v[i] / dv[i])
+    return a
+
+
+@wp.func
+def woodbury_solve(w: int, n: int, mask: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d),
+                   basis: wp.array2d(dtype=wp.mat33d), S: wp.array2d(dtype=vec5d), Z: wp.array2d(dtype=vec5d),
+                   RHS: wp.array2d(dtype=wp.vec3d), U: wp.array2d(dtype=wp.vec3d), OUT: wp.array2d(dtype=wp.vec3d),
+                   L: mat66d, lam: wp.float64, mu: wp.float64, accumulate: int):
+    """OUT (+)= (blockdiag K + M^T M)^{-1} RHS by Woodbury (U is scratch)."""
+    v = vec6d()
+    for a in range(n):
+        if mask[w, a] != 0:
+            u = k_inv(S[w, a], Z[w, a], lam, mu) * RHS[w, a]
+            U[w, a] = u
+            v += m_mul(basis[w, a], pos[w, a], u)
+    q = chol6_solve(L, v)
+    for a in range(n):
+        if mask[w, a] != 0:
+            dx = U[w, a] - k_inv(S[w, a], Z[w, a], lam, mu) * mt_mul(basis[w, a], pos[w, a], q)
+            if accumulate != 0:
+                OUT[w, a] = OUT[w, a] + dx
+            else:
+                OUT[w, a] = dx
+
+
+@wp.func
+def newton_solve(w: int, n: int, mask: wp.array2d(dtype=wp.int32), pos: wp.array2d(dtype=wp.vec3d),
+                 basis: wp.array2d(dtype=wp.mat33d), S: wp.array2d(dtype=vec5d), Z: wp.array2d(dtype=vec5d),
+                 RHS: wp.array2d(dtype=wp.vec3d), U: wp.array2d(dtype=wp.vec3d), R2: wp.array2d(dtype=wp.vec3d),
+                 DX: wp.array2d(dtype=wp.vec3d), L: mat66d, lam: wp.float64, mu: wp.float64):
+    """DX = Newton matrix^{-1} RHS, with one step of iterative refinement (R2 is scratch)."""
+    woodbury_solve(w, n, mask, pos, basis, S, Z, RHS, U, DX, L, lam, mu, 0)
+    t = vec6d()
+    for a in range(n):
+        if mask[w, a] != 0:
+            t += m_mul(basis[w, a], pos[w, a], DX[w, a])
+    for a in range(n):
+        if mask[w, a] != 0:
+            R2[w, a] = RHS[w, a] - k_mul(S[w, a], Z[w, a], lam, mu, DX[w, a]) - mt_mul(basis[w, a], pos[w, a], t)
+    woodbury_solve(w, n, mask, pos, basis, S, Z, R2, U, DX, L, lam, mu, 1)
+
+
+@wp.kernel
+def _allocate_ipm(
+    pos: wp.array2d(dtype=wp.vec3d), nrm: wp.array2d(dtype=wp.vec3d), mask: wp.array2d(dtype=wp.int32),
+    wrench: wp.array(dtype=vec6d), mu: wp.float64, fmax: wp.float64, lam: wp.float64, max_iter: int,
+    tol: wp.float64, warm: int,
+    basis: wp.array2d(dtype=wp.mat33d), X: wp.array2d(dtype=wp.vec3d), S: wp.array2d(dtype=vec5d),
+    Z: wp.array2d(dtype=vec5d), DX: wp.array2d(dtype=wp.vec3d), DXA: wp.array2d(dtype=wp.vec3d),
+    U: wp.array2d(dtype=wp.vec3d), RHS: wp.array2d(dtype=wp.vec3d), R2: wp.array2d(dtype=wp.vec3d),
+    forces: wp.array2d(dtype=wp.vec3d), info: wp.array(dtype=vec4d), status: wp.array(dtype=wp.int32),
+):
+    w = wp.tid()
+    n = pos.shape[1]
+    wr = wrench[w]
+    zero3 = wp.vec3d()
+    finite = int(1)
+    for i in range(6):
+        if not wp.isfinite(wr[i]):
+            finite = 0
+    nact = int(0)
+    for a in range(n):
+        if mask[w, a] != 0:
+            c = pos[w, a]
+            nn = nrm[w, a]
+            if not (wp.isfinite(c[0]) and wp.isfinite(c[1]) and wp.isfinite(c[2]) and wp.isfinite(nn[0])
+                    and wp.isfinite(nn[1]) and wp.isfinite(nn[2])):
+                finite = 0
+            nact += 1
+    if finite == 0 or nact == 0:
+        for a in range(n):
+            forces[w, a] = zero3
+        info[w] = vec4d()
+        if finite == 0:
+            status[w] = 2
+        else:
+            status[w] = 3
+        return
+    one = wp.float64(1.0)
+    b = b_vec(fmax)
+    scale = wp.max(one, wp.length(wr))
+    for a in range(n):
+        if mask[w, a] != 0:
+            basis[w, a] = tangent_basis(wp.normalize(nrm[w, a]))
+            x0 = wp.vec3d(wp.float64(0.01) * fmax, wp.float64(0.0), wp.float64(0.0))
+            if warm != 0:
+                # keep the previous point, pushed back into the interior
+                xp = X[w, a]
+                x0 = wp.vec3d(wp.clamp(xp[0], wp.float64(1e-3) * fmax, wp.float64(0.99) * fmax),
+                              xp[1] * wp.float64(0.9), xp[2] * wp.float64(0.9))
+            X[w, a] = x0
+            s0 = b - a_mul(x0, mu)
+            sv = vec5d()
+            zv = vec5d()
+            for i in range(5):
+                sv[i] = wp.max(s0[i], wp.float64(1e-2) * scale)
+                zv[i] = one
+            S[w, a] = sv
+            Z[w, a] = zv
+        else:
+            forces[w, a] = zero3
+    m = wp.float64(5 * nact)
+    it = int(0)
+    mu_c = wp.float64(0.0)
+    st = int(1)
+    for k in range(max_iter):
+        it = k
+        # residuals: r6 = G f - w, rd = M^T r6 + lam x + A^T z, rp = A x + s - b
+        y = vec6d()
+        sz = wp.float64(0.0)
+        for a in range(n):
+            if mask[w, a] != 0:
+                y += m_mul(basis[w, a], pos[w, a], X[w, a])
+                sz += wp.dot(S[w, a], Z[w, a])
+        r6 = y - wr
+        mu_c = sz / m
+        rd_max = wp.float64(0.0)
+        rp_max = wp.float64(0.0)
+        for a in range(n):
+            if mask[w, a] != 0:
+                rd = mt_mul(basis[w, a], pos[w, a], r6) + lam * X[w, a] + at_mul(Z[w, a], mu)
+                rp = a_mul(X[w, a], mu) + S[w, a] - b
+                for i in range(3):
+                    rd_max = wp.max(rd_max, wp.abs(rd[i]))
+                for i in range(5):
+                    rp_max = wp.max(rp_max, wp.abs(rp[i]))
+        # stop when the complementarity gap s.z (= the objective's distance to optimal, to first
+        # order) and the residuals are below tol relative to the wrench scale
+        if sz < tol * scale and rd_max < tol * scale and rp_max < tol * scale:
+            st = 0
+            break
+        # Woodbury capacitance I6 + sum M K^-1 M^T, factorised once for both solves
+        C6 = mat66d()
+        for i in range(6):
+            C6[i, i] = one
+        for a in range(n):
+            if mask[w, a] != 0:
+                R = basis[w, a]
+                P = R * k_inv(S[w, a], Z[w, a], lam, mu) * wp.transpose(R)
+                Cx = skew(pos[w, a])
+                PC = P * wp.transpose(Cx)
+                CPC = Cx * PC
+                for i in range(3):
+                    for j in range(3):
+                        C6[i, j] += P[i, j]
+                        C6[i, j + 3] += PC[i, j]
+                        C6[i + 3, j] += PC[j, i]
+                        C6[i + 3, j + 3] += CPC[i, j]
+        L = chol6(C6)
+        # predictor (affine scaling): rc = s z
+        for a in range(n):
+            if mask[w, a] != 0:
+                s = S[w, a]
+                zz = Z[w, a]
+                rd = mt_mul(basis[w, a], pos[w, a], r6) + lam * X[w, a] + at_mul(zz, mu)
+                rp = a_mul(X[w, a], mu) + s - b
+                t5 = vec5d()
+                for i in range(5):
+                    t5[i] = (zz[i] * rp[i] - s[i] * zz[i]) / s[i]
+                RHS[w, a] = -rd - at_mul(t5, mu)
+        newton_solve(w, n, mask, pos, basis, S, Z, RHS, U, R2, DXA, L, lam, mu)
+        alpha = one
+        for a in range(n):
+            if mask[w, a] != 0:
+                s = S[w, a]
+                zz = Z[w, a]
+                rp = a_mul(X[w, a], mu) + s - b
+                ds = -rp - a_mul(DXA[w, a], mu)
+                dz = vec5d()
+                for i in range(5):
+                    dz[i] = -zz[i] - zz[i] * ds[i] / s[i]
+                alpha = max_step(s, ds, alpha)
+                alpha = max_step(zz, dz, alpha)
+        mu_aff = wp.float64(0.0)
+        for a in range(n):
+            if mask[w, a] != 0:
+                s = S[w, a]
+                zz = Z[w, a]
+                rp = a_mul(X[w, a], mu) + s - b
+                ds = -rp - a_mul(DXA[w, a], mu)
+                for i in range(5):
+                    dzi = -zz[i] - zz[i] * ds[i] / s[i]
+                    mu_aff += (s[i] + alpha * ds[i]) * (zz[i] + alpha * dzi)
+        mu_aff = mu_aff / m
+        sigma = mu_aff / mu_c
+        sigma = sigma * sigma * sigma
+        # corrector: rc = s z + ds_aff dz_aff - sigma mu
+        for a in range(n):
+            if mask[w, a] != 0:
+                s = S[w, a]
+                zz = Z[w, a]
+                rd = mt_mul(basis[w, a], pos[w, a], r6) + lam * X[w, a] + at_mul(zz, mu)
+                rp = a_mul(X[w, a], mu) + s - b
+                ds = -rp - a_mul(DXA[w, a], mu)
+                t5 = vec5d()
+                for i in range(5):
+                    dzi = -zz[i] - zz[i] * ds[i] / s[i]
+                    rc = s[i] * zz[i] + ds[i] * dzi - sigma * mu_c
+                    t5[i] = (zz[i] * rp[i] - rc) / s[i]
+                RHS[w, a] = -rd - at_mul(t5, mu)
+        newton_solve(w, n, mask, pos, basis, S, Z, RHS, U, R2, DX, L, lam, mu)
+        alpha = one
+        for a in range(n):
+            if mask[w, a] != 0:
+                s = S[w, a]
+                zz = Z[w, a]
+                rp = a_mul(X[w, a], mu) + s - b
+                dsa = -rp - a_mul(DXA[w, a], mu)
+                ds = -rp - a_mul(DX[w, a], mu)
+                dz = vec5d()
+                for i in range(5):
+                    dzai = -zz[i] - zz[i] * dsa[i] / s[i]
+                    rc = s[i] * zz[i] + dsa[i] * dzai - sigma * mu_c
+                    dz[i] = (-rc - zz[i] * ds[i]) / s[i]
+                alpha = max_step(s, ds, alpha)
+                alpha = max_step(zz, dz, alpha)
+        alpha = wp.min(one, wp.float64(0.99) * alpha)
+        for a in range(n):
+            if mask[w, a] != 0:
+                s = S[w, a]
+                zz = Z[w, a]
+                rp = a_mul(X[w, a], mu) + s - b
+                dsa = -rp - a_mul(DXA[w, a], mu)
+                ds = -rp - a_mul(DX[w, a], mu)
+                dz = vec5d()
+                for i in range(5):
+                    dzai = -zz[i] - zz[i] * dsa[i] / s[i]
+                    rc = s[i] * zz[i] + dsa[i] * dzai - sigma * mu_c
+                    dz[i] = (-rc - zz[i] * ds[i]) / s[i]
+                X[w, a] = X[w, a] + alpha * DX[w, a]
+                S[w, a] = s + alpha * ds
+                Z[w, a] = zz + alpha * dz
+        it = k + 1
+    # dual certificate: nu = G f - w, f(nu) = P_K(-G^T nu / lam) exactly feasible
+    y = vec6d()
+    for a in range(n):
+        if mask[w, a] != 0:
+            y += m_mul(basis[w, a], pos[w, a], X[w, a])
+    nu = y - wr
+    yd = vec6d()
+    yp = vec6d()
+    ff_d = wp.float64(0.0)
+    ff_p = wp.float64(0.0)
+    for a in range(n):
+        if mask[w, a] != 0:
+            R = basis[w, a]
+            xd = project_pyramid(-mt_mul(R, pos[w, a], nu) / lam, mu, fmax)
+            xp = project_pyramid(X[w, a], mu, fmax)
+            DX[w, a] = xd
+            DXA[w, a] = xp
+            yd += m_mul(R, pos[w, a], xd)
+            yp += m_mul(R, pos[w, a], xp)
+            ff_d += wp.dot(xd, xd)
+            ff_p += wp.dot(xp, xp)
+    half = wp.float64(0.5)
+    obj_d = half * wp.dot(yd - wr, yd - wr) + half * lam * ff_d
+    obj_p = half * wp.dot(yp - wr, yp - wr) + half * lam * ff_p
+    gap = half * wp.dot(yd - wr - nu, yd - wr - nu)
+    use_dual = obj_d <= obj_p
+    for a in range(n):
+        if mask[w, a] != 0:
+            xa = DXA[w, a]
+            if use_dual:
+                xa = DX[w, a]
+            X[w, a] = xa
+            forces[w, a] = basis[w, a] * xa
+    obj = obj_p
+    if use_dual:
+        obj = obj_d
+    info[w] = vec4d(wp.float64(it), mu_c, gap, obj)
+    status[w] = st
+
+
+def allocate_ipm(pos, nrm, mask, wrench, mu, fmax, lam, max_iter, tol, warm, work, forces, info, status) -> None:
+    """Launch the solver over all worlds. `work` holds the per-anchor state/scratch arrays
+    (basis, X, S, Z, DX, DXA, U, RHS, R2), all (nworld, nanchor); X, S, Z persist for warm starts."""
+    wp.launch(_allocate_ipm, dim=pos.shape[0],
+              inputs=[pos, nrm, mask, wrench, wp.float64(mu), wp.float64(fmax), wp.float64(lam), int(max_iter),
+                      wp.float64(tol), int(warm)],
+              outputs=[work["basis"], work["X"], work["S"], work["Z"], work["DX"], work["DXA"], work["U"],
+                       work["RHS"], work["R2"], forces, info, status], device=pos.device)
+
+
+def alloc_work(nworld: int, nanchor: int, device) -> dict:
+    shapes = {"basis": wp.mat33d, "X": wp.vec3d, "S": vec5d, "Z": vec5d, "DX": wp.vec3d, "DXA": wp.vec3d,
+              "U": wp.vec3d, "RHS": wp.vec3d, "R2": wp.vec3d}
+    return {k: wp.zeros((nworld, nanchor), dtype=t, device=device) for k, t in shapes.items()}
+
+
+# ------------------------------------------------------------------ assembly (Alg. 1)
+@wp.kernel
+def _assemble(
+    pos: wp.array2d(dtype=wp.vec3d), nrm: wp.array2d(dtype=wp.vec3d), mask: wp.array2d(dtype=wp.int32),
+    wrench: wp.array(dtype=vec6d), mu: wp.float64, fmax: wp.float64,
+    G: wp.array3d(dtype=wp.float64), g: wp.array2d(dtype=wp.float64), C: wp.array3d(dtype=wp.float64),
+    lower: wp.array2d(dtype=wp.float64), upper: wp.array2d(dtype=wp.float64),
+):
+    """Per (world, anchor): G's 6x3 block, g = -G^T w (identity basis), the 5 constraint rows
+    (object frame) with bounds; masked anchors get rows fixing f to zero (first 3 rows = I, bounds 0)."""
+    w, a = wp.tid()
+    c = pos[w, a]
+    wr = wrench[w]
+    for j in range(3):
+        e = wp.vec3d()
+        e[j] = wp.float64(1.0)
+        t = wp.cross(c, e)
+        for i in range(3):
+            G[w, i, 3 * a + j] = e[i]
+            G[w, i + 3, 3 * a + j] = t[i]
+        g[w, 3 * a + j] = -(wr[j] + t[0] * wr[3] + t[1] * wr[4] + t[2] * wr[5])
+    R = tangent_basis(wp.normalize(nrm[w, a]))
+    n = wp.vec3d(R[0, 0], R[1, 0], R[2, 0])
+    t1 = wp.vec3d(R[0, 1], R[1, 1], R[2, 1])
+    t2 = wp.vec3d(R[0, 2], R[1, 2], R[2, 2])
+    inf = wp.float64(1e30)
+    zero = wp.float64(0.0)
+    if mask[w, a] != 0:
+        for i in range(3):
+            C[w, 5 * a + 0, 3 * a + i] = n[i]
+            C[w, 5 * a + 1, 3 * a + i] = t1[i] - mu * n[i]
+            C[w, 5 * a + 2, 3 * a + i] = -t1[i] - mu * n[i]
+            C[w, 5 * a + 3, 3 * a + i] = t2[i] - mu * n[i]
+            C[w, 5 * a + 4, 3 * a + i] = -t2[i] - mu * n[i]
+        lower[w, 5 * a] = zero
+        upper[w, 5 * a] = fmax
+        for r in range(1, 5):
+            lower[w, 5 * a + r] = -inf
+            upper[w, 5 * a + r] = zero
+    else:
+        for r in range(5):
+            for i in range(3):
+                C[w, 5 * a + r, 3 * a + i] = zero
+            lower[w, 5 * a + r] = zero
+            upper[w, 5 * a + r] = zero
+        for i in range(3):
+            C[w, 5 * a + i, 3 * a + i] = wp.float64(1.0)
+
+
+def assemble(pos, nrm, mask, wrench, mu, fmax, G, g, C, lower, upper) -> None:
+    """G (B, 6, 3N), g (B, 3N), C (B, 5N, 3N) block-diagonal, lower/upper (B, 5N)."""
+    wp.launch(_assemble, dim=(pos.shape[0], pos.shape[1]),
+              inputs=[pos, nrm, mask, wrench, wp.float64(mu), wp.float64(fmax)],
+              outputs=[G, g, C, lower, upper], device=pos.device)
