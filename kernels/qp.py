@@ -304,7 +304,7 @@ def _allocate_ipm(
                     rp_max = wp.max(rp_max, wp.abs(rp[i]))
         # stop when the complementarity gap s.z (= the objective's distance to optimal, to first
         # order) and the residuals are below tol relative to the wrench scale
-        if sz < tol * scale and rd_max < tol * scale and rp_max < tol * scale:
+        if sz < tol * scale and rd_max < wp.float64(1e-6) * scale and rp_max < wp.float64(1e-6) * scale:
             st = 0
             break
         # Woodbury capacitance I6 + sum M K^-1 M^T, factorised once for both solves
@@ -393,6 +393,8 @@ def _allocate_ipm(
                 alpha = max_step(s, ds, alpha)
                 alpha = max_step(zz, dz, alpha)
         alpha = wp.min(one, wp.float64(0.99) * alpha)
+        if not (alpha > wp.float64(1e-12)) or not wp.isfinite(sigma):
+            break  # stalled at the limits of FP64: keep the current (interior) point
         for a in range(n):
             if mask[w, a] != 0:
                 s = S[w, a]
@@ -519,3 +521,54 @@ def assemble(pos, nrm, mask, wrench, mu, fmax, G, g, C, lower, upper) -> None:
     wp.launch(_assemble, dim=(pos.shape[0], pos.shape[1]),
               inputs=[pos, nrm, mask, wrench, wp.float64(mu), wp.float64(fmax)],
               outputs=[G, g, C, lower, upper], device=pos.device)
+
+
+# ------------------------------------------------------------------ inputs from the simulator
+@wp.kernel
+def _qp_inputs(
+    obj_pos: wp.array2d(dtype=wp.vec3), obj_nrm: wp.array2d(dtype=wp.vec3), mask_in: wp.array2d(dtype=wp.int32),
+    cmd: wp.array(dtype=wp.types.vector(length=6, dtype=float)), anchor_pos: wp.array(dtype=wp.vec3),
+    anchor_nrm: wp.array(dtype=wp.vec3), anchor_part: wp.array(dtype=int), alpha: wp.array(dtype=float),
+    use_alpha: int,
+    pos: wp.array2d(dtype=wp.vec3d), nrm: wp.array2d(dtype=wp.vec3d), mask: wp.array2d(dtype=wp.int32),
+    wrench: wp.array(dtype=vec6d),
+):
+    """FP32 simulator quantities -> FP64 QP inputs. use_alpha: place the top part's anchors at the
+    given (reference) articulation instead of the current one."""
+    w, a = wp.tid()
+    p = obj_pos[w, a]
+    nn = obj_nrm[w, a]
+    if use_alpha != 0:
+        p = anchor_pos[a]
+        nn = anchor_nrm[a]
+        if anchor_part[a] == 0:
+            c = wp.cos(alpha[w])
+            s = wp.sin(alpha[w])
+            # R_z(-alpha): axis-angle [0, 0, -1] * alpha
+            p = wp.vec3(c * p[0] + s * p[1], -s * p[0] + c * p[1], p[2])
+            nn = wp.vec3(c * nn[0] + s * nn[1], -s * nn[0] + c * nn[1], nn[2])
+    pos[w, a] = wp.vec3d(wp.float64(p[0]), wp.float64(p[1]), wp.float64(p[2]))
+    nrm[w, a] = wp.vec3d(wp.float64(nn[0]), wp.float64(nn[1]), wp.float64(nn[2]))
+    mask[w, a] = mask_in[w, a]
+    if a == 0:
+        c6 = cmd[w]
+        wrench[w] = vec6d(wp.float64(c6[0]), wp.float64(c6[1]), wp.float64(c6[2]), wp.float64(c6[3]),
+                          wp.float64(c6[4]), wp.float64(c6[5]))
+
+
+def qp_inputs(obj_pos, obj_nrm, mask_in, cmd, anchor_pos, anchor_nrm, anchor_part, alpha, use_alpha, pos, nrm, mask,
+              wrench) -> None:
+    wp.launch(_qp_inputs, dim=obj_pos.shape,
+              inputs=[obj_pos, obj_nrm, mask_in, cmd, anchor_pos, anchor_nrm, anchor_part, alpha, int(use_alpha)],
+              outputs=[pos, nrm, mask, wrench], device=obj_pos.device)
+
+
+@wp.kernel
+def _to_float32(f64: wp.array2d(dtype=wp.vec3d), f32: wp.array2d(dtype=wp.vec3)):
+    w, a = wp.tid()
+    v = f64[w, a]
+    f32[w, a] = wp.vec3(float(v[0]), float(v[1]), float(v[2]))
+
+
+def to_float32(f64, f32) -> None:
+    wp.launch(_to_float32, dim=f64.shape, inputs=[f64], outputs=[f32], device=f64.device)
