@@ -316,8 +316,13 @@ class ProxSuiteAllocator:
         stat = np.abs(H @ x + g + C.T @ z).max()
         cx = C @ x
         feas = np.maximum(np.maximum(lo - cx, cx - hi), 0).max()
-        comp = np.abs(np.where(z > 0, z * (hi - cx), np.where(z < 0, z * (lo - cx), 0.0))).max()
-        return float(max(stat, feas, comp))
+        fin_lo, fin_hi = np.abs(lo) < 1e20, np.abs(hi) < 1e20
+        zp, zn = np.maximum(z, 0.0), np.minimum(z, 0.0)
+        # a multiplier may only push against a finite bound, and only when that bound is active
+        sign = max(np.abs(zp[~fin_hi]).max(initial=0.0), np.abs(zn[~fin_lo]).max(initial=0.0))
+        comp = max(np.abs(zp[fin_hi] * (hi - cx)[fin_hi]).max(initial=0.0),
+                   np.abs(zn[fin_lo] * (lo - cx)[fin_lo]).max(initial=0.0))
+        return float(max(stat, feas, comp, sign))
 
 
 _WARP_CACHE = {}
