@@ -8,6 +8,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from fold_warp.errors import FoldError
 
 REPO_ASSETS = Path(__file__).resolve().parent.parent / "assets"
@@ -18,6 +20,7 @@ QUICKSTART_STAGES = [
     ("simulation check: batched MuJoCo-Warp vs C MuJoCo", True),
     ("demonstrations: synthetic ARCTIC-format generator and loaders", True),
     ("retargeting to the robot hands", True),
+    ("compensatory force field: contact map, wrench, batched QP", True),
     ("hand imitator (stage 1 PPO)", False),
     ("offline field dataset and field encoder", False),
     ("residual policy with VOC curriculum (stage 2 PPO)", False),
@@ -140,6 +143,20 @@ def cmd_retarget(args):
     _print(res, args.json)
 
 
+def cmd_profile_field(args):
+    from fold_warp.profiling import profile_field
+
+    res = profile_field(args.hand, args.task, args.nworld, args.anchors, args.device, args.repeats, args.root)
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(f"field pipeline, {res['nworld']} worlds x {res['anchors']} anchors on {res['device_name']}:")
+        for k, v in res["stages_ms"].items():
+            print(f"  {k:>12}: {v:8.3f} ms")
+        print(f"  {'step':>12}: {res['total_ms']:8.3f} ms (graph replay: {res['graph']})")
+        print(f"  active anchors per world: {res['active_anchors']}")
+
+
 def _add_demo_args(p):
     p.add_argument("--root", required=True, help="demo root: ARCTIC layout (raw_seqs/, meta/) or DexMachina folder")
     p.add_argument("--format", default="arctic", choices=["arctic", "dexmachina"])
@@ -148,14 +165,43 @@ def _add_demo_args(p):
 
 
 def cmd_quickstart(args):
-    from fold_warp.sim.check import sim_check
+    import time
 
+    from fold_warp.data.clips import load_clip
+    from fold_warp.data.synthetic import write_arctic
+    from fold_warp.profiling import make_field, time_field
+    from fold_warp.retarget import retarget
+    from fold_warp.sim.check import sim_check
+    from fold_warp.sim.scene import build_scene
+
+    out = Path(args.out)
+    task = "box-30-230-s01-use_01"
     print("fold-warp quickstart: stages of the FoLD pipeline")
     for name, built in QUICKSTART_STAGES:
         print(f"  [{'built' if built else 'not built yet'}] {name}")
     res = sim_check("allegro", "box", nworld=4, steps=30, device=args.device)
-    print("simulation check (allegro + box, 4 worlds, 30 control steps):")
+    print("\n[1/4] simulation check (allegro + box, 4 worlds, 30 control steps):")
     _print(res, False)
+    t = time.time()
+    write_arctic(out / "demos", sequences=["s01/box_use_01"], seed=0)
+    clip = load_clip(task, out / "demos")
+    print(f"\n[2/4] synthetic demo {clip.demo.name} -> task {task}: {clip.n_steps} control steps "
+          f"({time.time() - t:.1f} s, ARCTIC layout under {out / 'demos'})")
+    t = time.time()
+    scene = build_scene("allegro", "box")
+    ref = retarget(scene, clip)
+    path = ref.save(out / "references" / f"allegro__{task}.npz")
+    m = ref.metrics
+    print(f"[3/4] retargeted to allegro in {time.time() - t:.1f} s: fingertip error {m['fingertip_err_mm_mean']:.1f} mm "
+          f"mean, penetration <= {m['penetration_mm_max']:.1f} mm -> {path}")
+    from fold_warp.sim.batch import resolve_device
+
+    ff = make_field(scene, clip, ref, 8, resolve_device(args.device))
+    tf = time_field(ff, repeats=3, graph=False)
+    o = ff.outputs()
+    print(f"[4/4] force field, 8 worlds x {ff.nanchor} anchors: {tf['total_ms']:.1f} ms/step, active anchors "
+          f"{tf['active_anchors']}, |wrench| {np.linalg.norm(o['wrench_cmd'], axis=1).mean():.2f} (mean), "
+          f"fit residual {np.linalg.norm(o['wrench_cmd'] - o['wrench_achieved'], axis=1).mean():.3f}")
     missing = [n for n, b in QUICKSTART_STAGES if not b]
     print(f"\n{len(missing)} stages are not built yet in this version: " + "; ".join(missing))
     return 0
@@ -217,6 +263,18 @@ def build_parser() -> argparse.ArgumentParser:
     rt.add_argument("--out", required=True, help="reference .npz")
     rt.add_argument("--json", action="store_true")
     rt.set_defaults(func=cmd_retarget)
+
+    pr = sub.add_parser("profile", help="per-stage timings").add_subparsers(dest="sub", required=True)
+    pf = pr.add_parser("field", help="force-field pipeline per control step")
+    pf.add_argument("--nworld", type=int, default=256)
+    pf.add_argument("--anchors", type=int, default=256)
+    pf.add_argument("--hand", default="allegro")
+    pf.add_argument("--task", default="box-30-230-s01-use_01")
+    pf.add_argument("--root", default=None, help="demo root (default: synthesise the task's sequence)")
+    pf.add_argument("--repeats", type=int, default=10)
+    pf.add_argument("--device", default=None)
+    pf.add_argument("--json", action="store_true")
+    pf.set_defaults(func=cmd_profile_field)
 
     q = sub.add_parser("quickstart", help="run the whole pipeline on the embedded synthetic default")
     q.add_argument("--out", default="runs/quickstart")

@@ -98,3 +98,16 @@ def test_dilation_and_current_articulation(setup):
     assert (b["mask"] >= a["mask"]).all() and b["mask"].sum() > a["mask"].sum()
     with pytest.raises(Exception, match=r"step indices"):
         plain.compute(np.array([0, 10_000]))
+
+
+def test_profile_field_cli(synth_root, capsys):
+    import json
+
+    from fold_warp.cli import main
+
+    assert main(["profile", "field", "--nworld", "4", "--anchors", "64", "--hand", "xhand", "--task",
+                 "ketchup-30-130-s01-use_01", "--root", str(synth_root), "--device", "cpu", "--repeats", "2",
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res["stages_ms"]) == {"wrench", "contact_map", "qp_inputs", "solve", "resultants", "total"}
+    assert res["nworld"] == 4 and res["anchors"] == 64 and res["total_ms"] > 0

@@ -37,7 +37,7 @@ class FieldConfig:
     mu: float = 0.5
     fmax: float = 100.0  # N
     lam: float = 1e-4
-    contact_threshold: float = 0.01  # m from a hand geom
+    contact_threshold: float = 0.02  # m from a hand geom
     dilation_radius: float = 0.0  # m; 0 = no dilation
     anchor_articulation: str = "reference"  # or "current"
     solver: str = "warp"  # or "proxsuite"
@@ -165,6 +165,18 @@ class ForceField:
         wk.resultants(self.forces, self.qp_pos, self.anchor_part, self.achieved, self.generalized)
         mark("resultants", t)
         self.calls += 1
+
+    def capture(self):
+        """On CUDA: record one compute() (current step indices, warp solver) as a CUDA graph;
+        ``wp.capture_launch(graph)`` then replays the whole pipeline. None on CPU."""
+        import warp as wp
+
+        if not str(self.device).startswith("cuda") or self.config.solver != "warp":
+            return None
+        self.compute()  # load every module before capturing
+        with wp.ScopedCapture(device=self.device) as cap:
+            self.compute()
+        return cap.graph
 
     def outputs(self) -> dict:
         """Host copies: anchor positions/normals (object frame, as the QP saw them), part ids, forces,

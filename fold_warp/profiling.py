@@ -1,0 +1,109 @@
+"""Per-stage timing of the field pipeline on realistic states (used by `fold-warp profile field`
+and benchmarks/bench_field.py).
+
+The state: a synthetic demo clip retargeted to the hand; world w sits at reference step t_w (spread
+over the clip) with the object displaced by a few mm/degrees, so the contact map, the wrench and
+the QPs look like those of training.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def field_setup(hand: str = "allegro", task: str = "box-30-230-s01-use_01", nanchor: int = 256,
+                root: str | Path | None = None, seed: int = 0, progress: bool = False):
+    """(scene, clip, reference) for the profiling states; synthesises the demo when `root` is None."""
+    from fold_warp.data.clips import load_clip, load_task
+    from fold_warp.data.synthetic import write_arctic
+    from fold_warp.retarget import retarget
+    from fold_warp.sim.scene import build_scene
+
+    t = load_task(task)
+    if root is None:
+        root = Path(tempfile.mkdtemp(prefix="fold_profile_"))
+        write_arctic(root, sequences=[t.sequence], seed=seed)
+    clip = load_clip(t, root)
+    scene = build_scene(hand, t.object, n_anchors=nanchor)
+    return scene, clip, retarget(scene, clip, progress=progress)
+
+
+def field_states(scene, clip, ref, nworld: int, seed: int = 0):
+    """(steps (nworld,), qpos (nworld, nq)): reference states with the object perturbed."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    steps = np.linspace(0, clip.n_steps - 2, nworld).astype(np.int64)
+    q = ref.qpos[steps].copy()
+    a = scene.obj_root_qpos
+    q[:, a:a + 3] += rng.normal(0, 0.005, (nworld, 3))
+    rot = Rotation.from_rotvec(rng.normal(0, 0.03, (nworld, 3))) * Rotation.from_quat(q[:, a + 3:a + 7][:, [1, 2, 3, 0]])
+    q[:, a + 3:a + 7] = rot.as_quat()[:, [3, 0, 1, 2]]
+    return steps, q
+
+
+def make_field(scene, clip, ref, nworld: int, device: str, config=None, seed: int = 0):
+    import mujoco_warp as mjw
+
+    from fold_warp.field.force_field import FieldConfig, ForceField
+    from fold_warp.sim.batch import BatchSim
+
+    steps, q = field_states(scene, clip, ref, nworld, seed)
+    sim = BatchSim(scene.model, nworld, device, use_graph=False)
+    sim.reset(qpos=q)
+    mjw.kinematics(sim.m, sim.d)
+    ff = ForceField(scene, sim, clip, config or FieldConfig())
+    ff._set_step(steps)
+    return ff
+
+
+def time_field(ff, repeats: int = 10, graph: bool = True) -> dict:
+    """Whole-pipeline ms per control step (graph replay on CUDA when `graph`), and per-stage ms."""
+    import warp as wp
+
+    ff.compute()  # compile / warm up
+    ff.reset_timings()
+    for _ in range(max(1, repeats // 2)):
+        ff.compute(timed=True)
+    stages = ff.stage_ms()
+    g = ff.capture() if graph else None
+    wp.synchronize_device(ff.device)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        if g is not None:
+            wp.capture_launch(g)
+        else:
+            ff.compute()
+    wp.synchronize_device(ff.device)
+    total = 1000.0 * (time.perf_counter() - t0) / repeats
+    out = ff.outputs()
+    active = out["mask"].sum(1)
+    return {"total_ms": total, "graph": g is not None, "stages_ms": stages,
+            "active_anchors": {"mean": float(active.mean()), "min": int(active.min()), "max": int(active.max())},
+            "status_counts": {int(k): int(v) for k, v in zip(*np.unique(out["status"], return_counts=True))}}
+
+
+def profile_field(hand: str, task: str, nworld: int, nanchor: int, device: str | None, repeats: int = 10,
+                  root=None) -> dict:
+    from fold_warp.sim.batch import resolve_device
+
+    device = resolve_device(device)
+    scene, clip, ref = field_setup(hand, task, nanchor, root)
+    ff = make_field(scene, clip, ref, nworld, device)
+    res = time_field(ff, repeats)
+    res.update(hand=hand, task=task, nworld=nworld, anchors=nanchor, device=device, device_name=_device_name(device))
+    return res
+
+
+def _device_name(device: str) -> str:
+    import platform
+
+    import warp as wp
+
+    if str(device).startswith("cuda"):
+        return wp.get_device(device).name
+    return f"CPU ({platform.processor() or platform.machine()}, {__import__('os').cpu_count()} threads)"
