@@ -108,6 +108,12 @@ class Reference:
                    robot_links=meta["robot_links"], metrics=meta["metrics"], config=meta["config"], **per)
 
 
+def _wrist_rot(euler_xyz) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("XYZ", euler_xyz).as_matrix()
+
+
 def continuous_euler_xyz(rots: np.ndarray) -> np.ndarray:
     """Intrinsic XYZ Euler angles (the floating wrist's hinges) without jumps between frames:
     per frame the closer of the two solutions to the previous one, unwrapped by 2 pi."""
@@ -329,7 +335,8 @@ def retarget(scene, clip: Clip, config: RetargetConfig = RetargetConfig(), progr
             prior[side] = wrist[side][t] + 0.9 * delta[side]
             qpos[kin[side].wrist_q] = prior[side]
             kin[side].set_fingers(qpos, fingers[side][t])
-        _, did = _repair(m, d, qpos, kin, targets, t, hand_of_geom, obj_geoms, prior, config)
+        _, did = _repair(m, d, qpos, kin, targets, t, hand_of_geom, obj_geoms, prior, config,
+                         scene.obj_bodies["bottom"])
         repaired += did
         for side in SIDES:
             delta[side] = qpos[kin[side].wrist_q] - wrist[side][t]
@@ -340,8 +347,16 @@ def retarget(scene, clip: Clip, config: RetargetConfig = RetargetConfig(), progr
             qpos_all[:, wq] = wrist[side] + gaussian_filter1d(qpos_all[:, wq] - wrist[side], 2 * config.smooth_sigma,
                                                               axis=0, mode="nearest")
     pen_max = 0.0
-    for t in range(N):
-        pen_max = max(pen_max, _depth(m, d, qpos_all[t], hand_of_geom, obj_geoms, 0.0)[0])
+    for t in range(N):  # smoothing may push a few steps back in: repair those once more
+        depth = _depth(m, d, qpos_all[t], hand_of_geom, obj_geoms, 0.0)[0]
+        if depth > config.penetration_tol:
+            q = qpos_all[t].copy()
+            prior = {s: q[kin[s].wrist_q].copy() for s in SIDES}
+            d2, _ = _repair(m, d, q, kin, targets, t, hand_of_geom, obj_geoms, prior, config,
+                            scene.obj_bodies["bottom"])
+            if d2 < depth:
+                qpos_all[t], depth = q, d2
+        pen_max = max(pen_max, depth)
 
     return _assemble(scene, clip, kin, qpos_all, d, config, offsets, scales, pen_max, repaired)
 
@@ -411,7 +426,7 @@ def _depth(m, d, qpos, hand_of_geom, obj_geoms, tol):
     return (max(-p[2] for p in pens) if pens else 0.0), pens
 
 
-def _repair(m, d, qpos, kin, targets, t, hand_of_geom, obj_geoms, prior, config):
+def _repair(m, d, qpos, kin, targets, t, hand_of_geom, obj_geoms, prior, config, obj_body: int = 0):
     """Push hand geoms out of the object/table at step t; returns (remaining depth m, repaired?).
 
     Per iteration, for every penetrating hand geom: a finger geom opens the joints of its own
@@ -422,6 +437,7 @@ def _repair(m, d, qpos, kin, targets, t, hand_of_geom, obj_geoms, prior, config)
     depth, pens = _depth(m, d, qpos, hand_of_geom, obj_geoms, config.penetration_tol)
     if depth <= config.penetration_tol:
         return depth, False
+    best_q, best_depth = qpos.copy(), depth
     for _ in range(config.repair_iters):
         geoms = {}
         for side, g, dist, pos, normal in pens:
@@ -431,34 +447,59 @@ def _repair(m, d, qpos, kin, targets, t, hand_of_geom, obj_geoms, prior, config)
             k = kin[side]
             cols = k.chain_drivers(m, g)
 
+            before = _depth(m, d, qpos, hand_of_geom, obj_geoms, config.penetration_tol)[0]
+
             def geom_depth(q):
+                """This geom's depth, or inf when the move pushes anything deeper than before."""
                 dd, pp = _depth(m, d, q, hand_of_geom, obj_geoms, config.penetration_tol)
-                return max([-p[2] for p in pp if p[1] == g], default=0.0)
+                own = max([-p[2] for p in pp if p[1] == g], default=0.0)
+                return own if dd <= max(before, config.penetration_tol) + 1e-6 else np.inf
 
             if geom_depth(qpos) <= config.penetration_tol:
                 continue  # cleared by an earlier move in this iteration
             moved = False
-            if cols:
+            if cols:  # open the geom's chain towards straight, or close it fully, as little as needed
                 q_ik = qpos[k.driver_q].copy()
-                q_open = q_ik.copy()
-                q_open[cols] = np.clip(0.0, k.lo[cols], k.hi[cols])
-                trial = qpos.copy()
-                k.set_fingers(trial, q_open)
-                if geom_depth(trial) <= config.penetration_tol:
+                for target in (np.clip(0.0, k.lo, k.hi), k.hi):
+                    q_end = q_ik.copy()
+                    q_end[cols] = target[cols]
+                    trial = qpos.copy()
+                    k.set_fingers(trial, q_end)
+                    if geom_depth(trial) > config.penetration_tol:
+                        continue
                     lo, hi = 0.0, 1.0
                     for _b in range(8):
                         mid = 0.5 * (lo + hi)
-                        k.set_fingers(trial, q_ik + mid * (q_open - q_ik))
+                        k.set_fingers(trial, q_ik + mid * (q_end - q_ik))
                         lo, hi = (lo, mid) if geom_depth(trial) <= config.penetration_tol else (mid, hi)
-                    k.set_fingers(qpos, q_ik + hi * (q_open - q_ik))
+                    k.set_fingers(qpos, q_ik + hi * (q_end - q_ik))
                     moved = True
-            if not moved:
-                qpos[k.wrist_q[:3]] += normal * (-dist + 0.0005)
+                    break
+            if not moved:  # move the wrist: along the contact normal, back from the palm, or up
+                R = _wrist_rot(qpos[k.wrist_q[3:]])
+                palm_out = R[:, 1] * (1.0 if side == "left" else -1.0)
+                best = None
+                away = qpos[k.wrist_q[:3]] - d.xpos[obj_body]
+                away = away / max(np.linalg.norm(away), 1e-9)
+                for mult in (1.0, 2.0, 4.0, 8.0):  # the smallest move that clears it, else the best
+                    for direction in (normal, -palm_out, np.array([0.0, 0.0, 1.0]), away):
+                        trial = qpos.copy()
+                        trial[k.wrist_q[:3]] += direction * mult * (-dist + 0.0005)
+                        dd = geom_depth(trial)
+                        if best is None or dd < best[0]:
+                            best = (dd, trial)
+                    if best[0] <= config.penetration_tol:
+                        break
+                if best[0] < geom_depth(qpos) or not np.isfinite(geom_depth(qpos)):
+                    if np.isfinite(best[0]):
+                        qpos[:] = best[1]
         depth, pens = _depth(m, d, qpos, hand_of_geom, obj_geoms, config.penetration_tol)
+        if depth < best_depth:
+            best_q, best_depth = qpos.copy(), depth
         if depth <= config.penetration_tol:
             break
-    _depth(m, d, qpos, hand_of_geom, obj_geoms, 0.0)
-    return depth, True
+    qpos[:] = best_q  # never leave a step deeper than the best state seen
+    return _depth(m, d, qpos, hand_of_geom, obj_geoms, 0.0)[0], True
 
 
 def _assemble(scene, clip, kin, qpos_all, d, config, offsets, scales, pen_max, repaired) -> Reference:

@@ -13,7 +13,7 @@ from fold_warp.sim.scene import build_scene
 # fingertip error bounds (mm, mean over frames and tips) stated in the README; the Allegro is 1.5-1.9x
 # a human hand and has no little finger
 TIP_MEAN_MM = {"inspire": 25.0, "allegro": 45.0, "xhand": 25.0, "schunk": 25.0}
-PENETRATION_MM = 7.0
+PENETRATION_MM = 3.0
 
 
 @pytest.fixture(scope="module")
