@@ -1,0 +1,137 @@
+"""Reward terms (torch, batched over worlds; the contact statistics come from a Warp kernel).
+
+DexMachina's terms as the paper uses them (DESIGN §4), with d_p the root position error (m), d_r the
+geodesic rotation error (rad) and d_a = (alpha - alpha*)^2 / 2:
+
+- object tracking   r_task = exp(-10 d_p) exp(-1 d_r) exp(-5 d_a)
+- hand imitation    per hand 0.5 * 0.5 [exp(-3 d_r,wrist) + exp(-10 d_p,wrist)] + 0.5 mean_k exp(-20 |x_k - x*_k|)
+- joint reference   mean_j exp(-500 * 0.5 (q_target_j - q*_j)^2 / range_j)
+- contact           per (hand, part, robot link): exp(-10 |c - c*|) with c the force-weighted mean contact
+                    point in the part frame and c* the retargeted demo contact; exp(-10) when exactly one
+                    side has contact, 1 when neither; mean over links, then over the four hand-part pairs
+- motion consistency (FoLD): mean of exp(-100 |dtip - dtip*|) over fingertips (m per step),
+                    exp(-100 |dwrist - dwrist*|), exp(-10 | |dtheta| - |dtheta*| |) (wrist rotation per step)
+- high-force penalty mean over hand-part pairs of max(0, |F| - 500 N); action penalty mean(a^2)
+
+Weights: ``REWARD_WEIGHTS`` (paper Table "reward coefficients"; DexMachina and FoLD columns).
+"""
+
+from __future__ import annotations
+
+import torch
+
+REWARD_WEIGHTS = {
+    "dexmachina": {"task": 1.0, "imitation": 0.3, "motion": 0.0, "joint_ref": 0.3, "contact": 3.0,
+                   "high_force": 0.1, "action": 0.01},
+    "fold": {"task": 1.0, "imitation": 0.3, "motion": 0.1, "joint_ref": 0.3, "contact": 3.0,
+             "high_force": 0.1, "action": 0.01},
+    # stage 1: the object is prescribed, the hands learn to track their references
+    "imitator": {"task": 0.0, "imitation": 1.0, "motion": 0.0, "joint_ref": 0.5, "contact": 0.0,
+                 "high_force": 0.0, "action": 0.01, "penetration": 10.0},
+}
+PENALTIES = ("high_force", "action", "penetration")
+
+
+# ------------------------------------------------------------------ quaternions (w, x, y, z)
+def quat_mul(a, b):
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def quat_conj(q):
+    return torch.cat([q[..., :1], -q[..., 1:]], -1)
+
+
+def quat_apply(q, v):
+    qv = torch.cat([torch.zeros_like(v[..., :1]), v], -1)
+    return quat_mul(quat_mul(q, qv), quat_conj(q))[..., 1:]
+
+
+def quat_apply_inv(q, v):
+    return quat_apply(quat_conj(q), v)
+
+
+def quat_err_rotvec(q_target, q):
+    """Rotation vector of q_target q^-1 (world frame), shortest way."""
+    e = quat_mul(q_target, quat_conj(q))
+    e = torch.where(e[..., :1] < 0, -e, e)
+    v = e[..., 1:]
+    n = v.norm(dim=-1, keepdim=True)
+    angle = 2.0 * torch.atan2(n, e[..., :1])
+    scale = torch.where(n > 1e-7, angle / n.clamp_min(1e-12), 2.0 / e[..., :1].clamp_min(1e-12))
+    return v * scale
+
+
+def quat_angle(q_target, q):
+    return quat_err_rotvec(q_target, q).norm(dim=-1)
+
+
+# ------------------------------------------------------------------ terms
+def task_reward(pos, quat, alpha, rpos, rquat, ralpha, scales=(10.0, 1.0, 5.0)):
+    d_p = (pos - rpos).norm(dim=-1)
+    d_r = quat_angle(rquat, quat)
+    d_a = 0.5 * (alpha - ralpha) ** 2
+    r = torch.exp(-scales[0] * d_p) * torch.exp(-scales[1] * d_r) * torch.exp(-scales[2] * d_a)
+    return r, d_p, d_r
+
+
+def imitation_reward(wpos, wquat, kp, rwpos, rwquat, rkp, kp_valid):
+    """wpos (W, 2, 3), wquat (W, 2, 4), kp (W, 2, K, 3), kp_valid (2, K) bool."""
+    d_p = (wpos - rwpos).norm(dim=-1)
+    d_r = quat_angle(rwquat, wquat)
+    wrist = 0.5 * (torch.exp(-3.0 * d_r) + torch.exp(-10.0 * d_p))
+    e = torch.exp(-20.0 * (kp - rkp).norm(dim=-1))  # (W, 2, K)
+    v = kp_valid.to(e.dtype)
+    keyp = (e * v).sum(-1) / v.sum(-1).clamp_min(1.0)
+    return (0.5 * wrist + 0.5 * keyp).mean(-1)
+
+
+def joint_ref_reward(q_target, q_ref, ranges):
+    return torch.exp(-500.0 * 0.5 * (q_target - q_ref) ** 2 / ranges).mean(-1)
+
+
+def contact_reward(acc_pos, acc_w, ref, slot_side, scale: float = 10.0, eps: float = 1e-6):
+    """acc_pos (W, S, 2, 3) force-weighted sums (part frames), acc_w (W, S, 2) weights; ref (W, S, 4)
+    demo contact per slot (part-frame xyz + part id); slot_side (S,) 0 left / 1 right."""
+    robot_has = acc_w > eps  # (W, S, 2)
+    c = acc_pos / acc_w.clamp_min(eps)[..., None]
+    parts = torch.arange(2, device=ref.device)
+    demo_has = ref[..., 3:4] == parts  # (W, S, 2)
+    d = (c - ref[..., None, :3].nan_to_num(0.0)).norm(dim=-1)
+    both = robot_has & demo_has
+    one = robot_has ^ demo_has
+    r = torch.where(both, torch.exp(-scale * d), torch.where(one, torch.exp(torch.tensor(-scale)), torch.ones_like(d)))
+    out = []
+    for side in (0, 1):
+        m = slot_side == side
+        if m.any():
+            out.append(r[:, m].mean(1))  # (W, 2): per part
+    return torch.cat(out, 1).mean(1)
+
+
+def motion_reward(tips, prev_tips, rtips, prev_rtips, wpos, prev_wpos, rwpos, prev_rwpos, wquat, prev_wquat,
+                  rwquat, prev_rwquat):
+    dt = ((tips - prev_tips) - (rtips - prev_rtips)).norm(dim=-1).mean((-1, -2))
+    dw = ((wpos - prev_wpos) - (rwpos - prev_rwpos)).norm(dim=-1).mean(-1)
+    th = quat_angle(wquat, prev_wquat)
+    rth = quat_angle(rwquat, prev_rwquat)
+    da = (th - rth).abs().mean(-1)
+    return (torch.exp(-100.0 * dt) + torch.exp(-100.0 * dw) + torch.exp(-10.0 * da)) / 3.0
+
+
+def high_force_penalty(pair_force, threshold: float = 500.0):
+    return torch.relu(pair_force - threshold).mean((-1, -2))
+
+
+def action_penalty(actions):
+    return (actions ** 2).mean(-1)
+
+
+def total_reward(terms: dict, weights: dict):
+    r = torch.zeros_like(next(iter(terms.values())))
+    for k, w in weights.items():
+        if k in terms and w:
+            r = r - w * terms[k] if k in PENALTIES else r + w * terms[k]
+    return r

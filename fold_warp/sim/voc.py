@@ -1,0 +1,179 @@
+"""Virtual object controller (VOC) and its curriculum (DexMachina's schedule, paper App. VOC).
+
+The VOC is a PD controller on the object's 7 DoF (free root + hinge) towards the reference state at
+t+1, applied as generalized forces (``qfrc_applied``), with per-world gains drawn between a lower
+and an upper bound at every reset and every component clamped to +-force_range. Zero gains give
+exactly zero force.
+
+The curriculum is a small state machine, advanced once per training epoch with the means of the
+last 30 finished episodes:
+
+- nothing happens before `wait_epochs` (100);
+- a *decay* (upper kp, kv x 0.9; lower = 0.8 x upper) needs task >= 0.6, contact, imitation and
+  joint-reference rewards >= 0.01, mean episode length >= T - 2, and >= `min_spacing` (40) epochs
+  since the last decay;
+- a *dial-back* (undo the last decay) happens when the mean episode length has stayed below
+  `rollback_len` (80) for more than `rollback_epochs` (500) epochs, at most once per that interval;
+- the VOC becomes exactly zero when kp drops below `zero_kp` (0.05), and is forced to zero at
+  `forced_zero_epoch` (4000 for clips of at most 200 frames, 9000 for longer ones).
+
+Its state is a plain dict (``state_dict`` / ``load_state_dict``) saved in checkpoints.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class VOCConfig:
+    kp: float = 80.0
+    kv: float = 5.0
+    force_range: float = 50.0
+    decay: float = 0.9
+    lower_ratio: float = 0.8
+    wait_epochs: int = 100
+    window: int = 30
+    min_spacing: int = 40
+    thresholds: dict = field(default_factory=lambda: {"task": 0.6, "contact": 0.01, "imitation": 0.01,
+                                                       "joint_ref": 0.01})
+    rollback_len: float = 80.0
+    rollback_epochs: int = 500
+    zero_kp: float = 0.05
+
+
+def forced_zero_epoch(clip_frames: int) -> int:
+    """The paper's forced zero-assistance epoch: 4000 for clips of <= 200 frames, else 9000."""
+    return 4000 if clip_frames <= 200 else 9000
+
+
+def max_epochs(clip_frames: int) -> int:
+    return 5000 if clip_frames <= 200 else 10000
+
+
+class VOCCurriculum:
+    """Gain bounds and the decay schedule (host side; one update per epoch)."""
+
+    def __init__(self, clip_frames: int, config: VOCConfig = VOCConfig(), enabled: bool = True):
+        self.config = config
+        self.clip_frames = int(clip_frames)
+        self.forced_zero = forced_zero_epoch(clip_frames)
+        c = config
+        self.kp_hi, self.kv_hi = (c.kp, c.kv) if enabled else (0.0, 0.0)
+        self.kp_lo, self.kv_lo = self.kp_hi, self.kv_hi
+        self.force_range = c.force_range if enabled else 0.0
+        self.zero = not enabled
+        self.last_decay = -10 ** 9
+        self.last_rollback = -10 ** 9
+        self.short_since = None
+        self.history = []  # (epoch, event, kp_hi)
+        self.stats = {k: deque(maxlen=c.window) for k in ("task", "contact", "imitation", "joint_ref", "length")}
+        self._prev = []  # gain bounds before each decay, for dial-backs
+
+    @property
+    def gains(self) -> dict:
+        return {"kp": (self.kp_lo, self.kp_hi), "kv": (self.kv_lo, self.kv_hi), "force_range": self.force_range}
+
+    def add_episodes(self, **values) -> None:
+        """Append finished episodes' mean rewards (task, contact, imitation, joint_ref) and lengths."""
+        n = None
+        for k, v in values.items():
+            v = np.atleast_1d(np.asarray(v, dtype=float))
+            n = len(v) if n is None else n
+            self.stats[k].extend(v.tolist())
+
+    def _mean(self, k):
+        return float(np.mean(self.stats[k])) if self.stats[k] else 0.0
+
+    def update(self, epoch: int):
+        """Advance the schedule at `epoch`; returns the event ('decay', 'rollback', 'zero',
+        'forced_zero') or None."""
+        c = self.config
+        if self.zero:
+            return None
+        if epoch >= self.forced_zero:
+            return self._set_zero(epoch, "forced_zero")
+        if epoch < c.wait_epochs or len(self.stats["length"]) < c.window:
+            return None
+        length = self._mean("length")
+        if length < c.rollback_len:
+            self.short_since = epoch if self.short_since is None else self.short_since
+            if epoch - self.short_since > c.rollback_epochs and epoch - self.last_rollback > c.rollback_epochs \
+                    and self._prev:
+                self.kp_lo, self.kp_hi, self.kv_lo, self.kv_hi = self._prev.pop()
+                self.last_rollback = epoch
+                self.short_since = epoch
+                self.history.append((epoch, "rollback", self.kp_hi))
+                return "rollback"
+        else:
+            self.short_since = None
+        ok = all(self._mean(k) >= v for k, v in c.thresholds.items())
+        if ok and length >= self.clip_frames - 2 and epoch - self.last_decay >= c.min_spacing:
+            self._prev.append((self.kp_lo, self.kp_hi, self.kv_lo, self.kv_hi))
+            self.kp_hi *= c.decay
+            self.kv_hi *= c.decay
+            self.kp_lo, self.kv_lo = c.lower_ratio * self.kp_hi, c.lower_ratio * self.kv_hi
+            self.last_decay = epoch
+            if self.kp_hi < c.zero_kp:
+                return self._set_zero(epoch, "zero")
+            self.history.append((epoch, "decay", self.kp_hi))
+            return "decay"
+        return None
+
+    def _set_zero(self, epoch, event):
+        self.kp_lo = self.kp_hi = self.kv_lo = self.kv_hi = 0.0
+        self.force_range = 0.0
+        self.zero = True
+        self.history.append((epoch, event, 0.0))
+        return event
+
+    def state_dict(self) -> dict:
+        return {"config": asdict(self.config), "clip_frames": self.clip_frames, "kp": [self.kp_lo, self.kp_hi],
+                "kv": [self.kv_lo, self.kv_hi], "force_range": self.force_range, "zero": self.zero,
+                "last_decay": self.last_decay, "last_rollback": self.last_rollback, "short_since": self.short_since,
+                "history": list(self.history), "stats": {k: list(v) for k, v in self.stats.items()},
+                "prev": [list(p) for p in self._prev]}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.config = VOCConfig(**s["config"])
+        self.clip_frames = s["clip_frames"]
+        self.forced_zero = forced_zero_epoch(self.clip_frames)
+        (self.kp_lo, self.kp_hi), (self.kv_lo, self.kv_hi) = s["kp"], s["kv"]
+        self.force_range, self.zero = s["force_range"], s["zero"]
+        self.last_decay, self.last_rollback, self.short_since = s["last_decay"], s["last_rollback"], s["short_since"]
+        self.history = [tuple(h) for h in s["history"]]
+        self.stats = {k: deque(v, maxlen=self.config.window) for k, v in s["stats"].items()}
+        self._prev = [tuple(p) for p in s["prev"]]
+
+
+def _stable_pd(e, ev, kp, kv, mass, dt):
+    """Implicit PD: the force that the next step's velocity would see, stable at any gain
+    (f = (kp e + kv ev) / (1 + (kp dt + kv) dt / m) with the velocity term taken implicitly)."""
+    return (kp * e + kv * ev) / (1.0 + (kp * dt + kv) * dt / mass)
+
+
+def voc_wrench(com, com_vel, quat, angvel, alpha, alpha_vel, tcom, tcom_vel, tquat, tangvel, talpha, talpha_vel,
+               kp, kv, force_range, mass, inertia, hinge_inertia, dt: float = 1.0 / 60.0, weight=None):
+    """The VOC on the object's 7 DoF (torch, world frame): (force (W, 3) and torque (W, 3) at the root
+    body's centre of mass, hinge torque (W,)).
+
+    PD towards the target at t+1 on the centre of mass, on Log(q* q^-1) and on the hinge, in the
+    stable implicit form (explicit PD on a light object at 120 Hz would diverge); `weight` (W, 3) a
+    feed-forward force (weight compensation, scaled by the caller with the assistance level).
+    Every component is clamped to +-force_range; zero gains and zero weight give exactly zero."""
+    import torch
+
+    from fold_warp.sim.rewards import quat_err_rotvec
+
+    kp_, kv_ = kp[:, None], kv[:, None]
+    f = _stable_pd(tcom - com, tcom_vel - com_vel, kp_, kv_, mass, dt)
+    if weight is not None:
+        f = f + weight
+    tau = _stable_pd(quat_err_rotvec(tquat, quat), tangvel - angvel, kp_, kv_, inertia, dt)
+    h = _stable_pd(talpha - alpha, talpha_vel - alpha_vel, kp, kv, hinge_inertia, dt)
+    r = force_range
+    clamp = lambda x, rr: torch.maximum(torch.minimum(x, rr), -rr)  # noqa: E731
+    return clamp(f, r[:, None]), clamp(tau, r[:, None]), clamp(h, r)
