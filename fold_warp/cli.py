@@ -157,6 +157,63 @@ def cmd_profile_field(args):
         print(f"  active anchors per world: {res['active_anchors']}")
 
 
+def env_check(hand, task, root, mode="residual", nworld=8, steps=60, voc_kp=80.0, voc_kv=5.0, device=None,
+              field=True, hand_mjcf=None, hand_spec=None, cache_dir="runs/cache", seed=0) -> dict:
+    """Two short rollouts: the VOC alone (hands parked away) and the reference actions with the VOC."""
+    import time
+
+    import torch
+
+    from fold_warp.data.clips import load_clip
+    from fold_warp.retarget import cached_retarget
+    from fold_warp.sim.env import EnvConfig, FoldEnv
+    from fold_warp.sim.scene import build_scene
+    from fold_warp.sim.voc import VOCConfig, VOCCurriculum
+
+    clip = load_clip(task, root)
+    scene = build_scene(hand, clip.task.object, hand_mjcf=hand_mjcf, hand_spec=hand_spec)
+    ref = cached_retarget(scene, clip, cache_dir)
+    steps = min(steps, clip.n_steps - 2)
+    voc = lambda: VOCCurriculum(clip.demo.T, VOCConfig(kp=voc_kp, kv=voc_kv), enabled=voc_kp > 0 or voc_kv > 0)  # noqa: E731
+    env = FoldEnv(scene, clip, ref, nworld, device, EnvConfig(mode=mode, hands_away=True, early_termination=False,
+                                                             field=False, seed=seed), voc())
+    errs = {"pos": [], "rot": [], "joint": []}
+    for _ in range(steps):
+        _, _, _, info = env.step(env.reference_action())
+        errs["pos"].append(info["pos_err"].mean().item())
+        errs["rot"].append(info["rot_err_deg"].mean().item())
+        errs["joint"].append(info["joint_err_deg"].mean().item())
+    h1 = env.sim.health()
+    env = FoldEnv(scene, clip, ref, nworld, device, EnvConfig(mode=mode, field=field, seed=seed), voc())
+    terms = {}
+    env.step(env.reference_action())  # compile/warm up
+    env.reset()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, reward, _, info = env.step(env.reference_action())
+        for k, v in info["terms"].items():
+            terms.setdefault(k, []).append(v.mean().item())
+        terms.setdefault("total", []).append(reward.mean().item())
+    if str(env.device).startswith("cuda"):
+        torch.cuda.synchronize()
+    dt = time.perf_counter() - t0
+    h2 = env.sim.health()
+    return {"hand": hand, "task": clip.task.name, "mode": mode, "nworld": nworld, "steps": steps,
+            "rewards": {k: round(float(np.mean(v)), 5) for k, v in terms.items()},
+            "voc_pos_err_cm": round(100 * float(np.mean(errs["pos"])), 4),
+            "voc_rot_err_deg": round(float(np.mean(errs["rot"])), 4),
+            "voc_joint_err_deg": round(float(np.mean(errs["joint"])), 4),
+            "nan_worlds": h1["nan_worlds"] + h2["nan_worlds"],
+            "overflow_worlds": h1["overflow_worlds"] + h2["overflow_worlds"],
+            "env_steps_per_s": round(nworld * steps / dt, 1), "device": env.device}
+
+
+def cmd_env_check(args):
+    res = env_check(args.hand, args.task, args.root, args.mode, args.nworld, args.steps, args.voc_kp, args.voc_kv,
+                    args.device, args.field == "on", args.hand_mjcf, args.hand_spec, args.cache_dir, args.seed)
+    _print(res, args.json)
+
+
 def _add_demo_args(p):
     p.add_argument("--root", required=True, help="demo root: ARCTIC layout (raw_seqs/, meta/) or DexMachina folder")
     p.add_argument("--format", default="arctic", choices=["arctic", "dexmachina"])
@@ -263,6 +320,23 @@ def build_parser() -> argparse.ArgumentParser:
     rt.add_argument("--out", required=True, help="reference .npz")
     rt.add_argument("--json", action="store_true")
     rt.set_defaults(func=cmd_retarget)
+
+    en = sub.add_parser("env", help="the batched environment").add_subparsers(dest="sub", required=True)
+    ec = en.add_parser("check", help="VOC-only tracking and per-term rewards on a short rollout")
+    _add_hand_args(ec)
+    _add_demo_args(ec)
+    ec.add_argument("--task", required=True)
+    ec.add_argument("--mode", default="residual", choices=["imitator", "residual", "baseline"])
+    ec.add_argument("--nworld", type=int, default=8)
+    ec.add_argument("--steps", type=int, default=60)
+    ec.add_argument("--voc-kp", type=float, default=80.0)
+    ec.add_argument("--voc-kv", type=float, default=5.0)
+    ec.add_argument("--field", default="on", choices=["on", "off"])
+    ec.add_argument("--cache-dir", default="runs/cache", help="retargeted references are cached here")
+    ec.add_argument("--seed", type=int, default=0)
+    ec.add_argument("--device", default=None)
+    ec.add_argument("--json", action="store_true")
+    ec.set_defaults(func=cmd_env_check)
 
     pr = sub.add_parser("profile", help="per-stage timings").add_subparsers(dest="sub", required=True)
     pf = pr.add_parser("field", help="force-field pipeline per control step")

@@ -64,3 +64,20 @@ def test_force_field_graph_replay_matches_eager(tmp_path):
     replay = ff.outputs()
     np.testing.assert_allclose(replay["forces"], eager["forces"], atol=1e-6)
     assert replay["mask"].sum() > 0
+
+
+def test_env_on_cuda_runs_and_matches_cpu_rewards(tmp_path):
+    import torch
+
+    from fold_warp.profiling import field_setup
+    from fold_warp.sim.env import EnvConfig, FoldEnv
+
+    scene, clip, ref = field_setup("xhand", "ketchup-30-130-s01-use_01", 64)
+    out = {}
+    for dev in ("cpu", "cuda"):
+        env = FoldEnv(scene, clip, ref, 8, dev, EnvConfig(mode="residual", field=True))
+        for _ in range(10):
+            _, r, _, info = env.step(env.reference_action())
+        out[dev] = r.cpu().numpy()
+        assert env.sim.health()["nan_worlds"] == 0
+    np.testing.assert_allclose(out["cuda"], out["cpu"], rtol=0.05, atol=0.05)

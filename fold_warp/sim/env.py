@@ -65,6 +65,10 @@ class FoldEnv:
         self.scene, self.clip, self.ref, self.config = scene, clip, reference, config
         self.device = resolve_device(device)
         self.tdev = torch.device("cuda", int(self.device.split(":")[1])) if self.device.startswith("cuda") else torch.device("cpu")
+        if self.device.startswith("cuda"):
+            # torch work on the environment's tensors goes on Warp's stream: the simulator's graph
+            # launches and the torch reads/writes around them are then ordered without syncs
+            torch.cuda.set_stream(wp.stream_to_torch(wp.get_stream(self.device)))
         self.nworld = W = int(nworld)
         self.T = clip.n_steps
         self.imitator = config.mode == "imitator"
@@ -159,8 +163,12 @@ class FoldEnv:
         self.obj_body = b
         self.obj_com_local = t(m.body_ipos[b])
         self.obj_total_mass = float(m.body_subtreemass[b])
-        self.obj_inertia = float(np.linalg.eigvalsh(M[self.obj_v.start + 3:self.obj_v.stop,
-                                                      self.obj_v.start + 3:self.obj_v.stop]).min())
+        # rotational inertia about the centre of mass, body frame (parallel-axis shift of MuJoCo's
+        # origin-based free-joint block), one value per body axis
+        c = m.body_ipos[b]
+        C = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+        I_o = M[self.obj_v.start + 3:self.obj_v.stop, self.obj_v.start + 3:self.obj_v.stop]
+        self.obj_inertia = t(np.maximum(np.diag(I_o - self.obj_total_mass * C.T @ C), 1e-8))
         self.hinge_inertia = float(M[self.hinge_v, self.hinge_v])
         self.hinge_damping = float(m.dof_damping[self.hinge_v])
         self.obj_weight = self.obj_total_mass * float(-m.opt.gravity[2])
@@ -327,14 +335,15 @@ class FoldEnv:
         av = R.quat_apply(quat, av_b)
         c = R.quat_apply(quat, self.obj_com_local.expand_as(pos))
         tc = R.quat_apply(self.r_quat[tn], self.obj_com_local.expand_as(pos))
-        f, tau, h = voc_wrench(pos + c, lv + import_torch().cross(av, c, dim=-1), quat, av, al, alv,
-                               self.r_pos[tn] + tc, self.r_linvel[tn] + import_torch().cross(self.r_angvel[tn], tc, dim=-1),
-                               self.r_quat[tn], self.r_angvel[tn], self.r_alpha[tn], self.r_alpha_vel[tn],
-                               self.kp_gain, self.kv_gain, self.force_range, self.obj_total_mass, self.obj_inertia,
-                               self.hinge_inertia, 1.0 / 60.0, self._gravity_ff())
+        f, tau_b, h = voc_wrench(pos + c, lv + import_torch().cross(av, c, dim=-1), quat, av, al, alv,
+                                 self.r_pos[tn] + tc,
+                                 self.r_linvel[tn] + import_torch().cross(self.r_angvel[tn], tc, dim=-1),
+                                 self.r_quat[tn], self.r_angvel[tn], self.r_alpha[tn], self.r_alpha_vel[tn],
+                                 self.kp_gain, self.kv_gain, self.force_range, self.obj_total_mass, self.obj_inertia,
+                                 self.hinge_inertia, 1.0 / 60.0, self._gravity_ff(), body_frame=True)
         xf = self.sim.torch_view("xfrc_applied")
         xf[:, self.obj_body, :3] = f
-        xf[:, self.obj_body, 3:] = tau
+        xf[:, self.obj_body, 3:] = R.quat_apply(quat, tau_b)
         # the lid's weight (MuJoCo's bias force) and the hinge damping at the target speed, compensated
         # with the same assistance level
         bias = self.sim.torch_view("qfrc_bias")[:, self.hinge_v] + self.hinge_damping * self.r_alpha_vel[tn]
@@ -447,6 +456,19 @@ class FoldEnv:
         if self.config.mode == "residual":
             parts.append(self.latent)
         return torch.cat(parts, 1)
+
+    def reference_action(self):
+        """Actions that command exactly the reference at t+1 (zero wrist offset, reference fingers)."""
+        import torch
+
+        tn = torch.clamp(self.t.long() + 1, max=self.T - 1)
+        out, o = [], 0
+        for s in range(2):
+            out.append(torch.zeros(self.nworld, 6, device=self.tdev))
+            ref = self.r_ctrl[tn][:, self.finger_act[s]]
+            span = (self.finger_hi[s] - self.finger_lo[s]).clamp_min(1e-9)
+            out.append(2.0 * (ref - self.finger_lo[s]) / span - 1.0)
+        return torch.cat(out, 1).clamp(-1.0, 1.0)
 
     # ------------------------------------------------------------------ curriculum / records
     def end_epoch(self, epoch: int, finished_mask=None, info=None):

@@ -156,12 +156,15 @@ def _stable_pd(e, ev, kp, kv, mass, dt):
 
 
 def voc_wrench(com, com_vel, quat, angvel, alpha, alpha_vel, tcom, tcom_vel, tquat, tangvel, talpha, talpha_vel,
-               kp, kv, force_range, mass, inertia, hinge_inertia, dt: float = 1.0 / 60.0, weight=None):
+               kp, kv, force_range, mass, inertia, hinge_inertia, dt: float = 1.0 / 60.0, weight=None,
+               body_frame: bool = False):
     """The VOC on the object's 7 DoF (torch, world frame): (force (W, 3) and torque (W, 3) at the root
     body's centre of mass, hinge torque (W,)).
 
     PD towards the target at t+1 on the centre of mass, on Log(q* q^-1) and on the hinge, in the
-    stable implicit form (explicit PD on a light object at 120 Hz would diverge); `weight` (W, 3) a
+    stable implicit form (explicit PD on a light object at 120 Hz would diverge); with `body_frame`
+    the rotation part is computed and returned in the body frame with per-axis `inertia` (3,);
+    `weight` (W, 3) a
     feed-forward force (weight compensation, scaled by the caller with the assistance level).
     Every component is clamped to +-force_range; zero gains and zero weight give exactly zero."""
     import torch
@@ -172,7 +175,12 @@ def voc_wrench(com, com_vel, quat, angvel, alpha, alpha_vel, tcom, tcom_vel, tqu
     f = _stable_pd(tcom - com, tcom_vel - com_vel, kp_, kv_, mass, dt)
     if weight is not None:
         f = f + weight
-    tau = _stable_pd(quat_err_rotvec(tquat, quat), tangvel - angvel, kp_, kv_, inertia, dt)
+    e_rot, e_w = quat_err_rotvec(tquat, quat), tangvel - angvel
+    if body_frame:  # per-axis inertia (3,) of the body: errors and the torque in the body frame
+        from fold_warp.sim.rewards import quat_apply_inv
+
+        e_rot, e_w = quat_apply_inv(quat, e_rot), quat_apply_inv(quat, e_w)
+    tau = _stable_pd(e_rot, e_w, kp_, kv_, inertia, dt)
     h = _stable_pd(talpha - alpha, talpha_vel - alpha_vel, kp, kv, hinge_inertia, dt)
     r = force_range
     clamp = lambda x, rr: torch.maximum(torch.minimum(x, rr), -rr)  # noqa: E731
