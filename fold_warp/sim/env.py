@@ -196,7 +196,7 @@ class FoldEnv:
             self.field.step_index = wp.from_torch(self.t)
         self.views = {k: self.sim.torch_view(k) for k in ("qpos", "qvel", "ctrl", "qfrc_applied")}
         self._reset_views = {k: wp.to_torch(getattr(self.sim, f"_reset_{k}")) for k in ("qpos", "qvel", "ctrl")}
-        self.nan_resets = 0
+        self._ovf_prev = None
         self.steps = 0
         self.reset()
 
@@ -419,7 +419,13 @@ class FoldEnv:
         if self.config.early_termination and not self.imitator:
             fail = (info["pos_err"] > self.config.term_pos) | (info["rot_err_deg"] > np.degrees(self.config.term_rot))
         bad = wp.to_torch(self.sim._bad).to(torch.bool)
-        self.nan_resets += int(bad.sum())
+        ovf = wp.to_torch(self.sim._overflow_count)
+        if self._ovf_prev is None:
+            self._ovf_prev = torch.zeros_like(ovf)
+        overflow = ovf > self._ovf_prev  # overflowed during this step (contact/constraint buffers)
+        self._ovf_prev = ovf.clone()
+        info["overflow"] = overflow
+        bad = bad | overflow
         info["failed"] = fail
         info["nan"] = bad
         info["timeout"] = end
