@@ -21,9 +21,10 @@ QUICKSTART_STAGES = [
     ("demonstrations: synthetic ARCTIC-format generator and loaders", True),
     ("retargeting to the robot hands", True),
     ("compensatory force field: contact map, wrench, batched QP", True),
-    ("hand imitator (stage 1 PPO)", False),
-    ("offline field dataset and field encoder", False),
-    ("residual policy with VOC curriculum (stage 2 PPO)", False),
+    ("FoldEnv: rewards, VOC curriculum, observations, field in the loop", True),
+    ("hand imitator (stage 1 PPO)", True),
+    ("offline field dataset and field encoder", True),
+    ("residual policy with VOC curriculum (stage 2 PPO)", True),
     ("zero-assistance evaluation and report", False),
     ("USD export of a rollout", False),
 ]
@@ -214,6 +215,32 @@ def cmd_env_check(args):
     _print(res, args.json)
 
 
+def cmd_train(args):
+    from fold_warp.rl.runner import TrainConfig, TrainError, train
+
+    overrides = {}
+    for kv in args.overrides:
+        if "=" not in kv:
+            raise TrainError(f"override {kv!r}: expected key=value (e.g. ppo.lr=1e-4)")
+        k, v = kv.split("=", 1)
+        overrides[k] = v
+    stages = ["imitator", "encoder", "residual"] if args.stage == "pipeline" else [args.stage]
+    results = {}
+    for st in stages:
+        run_dir = str(Path(args.run_dir) / st) if args.stage == "pipeline" else args.run_dir
+        latest = Path(run_dir) / "checkpoints" / "latest.pt"
+        resume = args.resume and (latest.exists() or st == "encoder" and (Path(run_dir) / "encoder.pt").exists())
+        if args.stage == "pipeline" and (Path(run_dir) / "summary.json").exists() and args.resume:
+            results[st] = json.loads((Path(run_dir) / "summary.json").read_text())
+            if st == "encoder" or results[st].get("epochs", 0) >= (args.epochs or 0):
+                continue
+        cfg = TrainConfig(hand=args.hand, task=args.task, root=args.root, run_dir=run_dir, preset=args.preset,
+                          device=args.device, seed=args.seed, epochs=args.epochs, overrides=overrides)
+        results[st] = train(st, cfg, resume=bool(resume) and st != "encoder", progress=not args.json)
+    out = results if args.stage == "pipeline" else results[args.stage]
+    print(json.dumps(out, indent=2, default=float))
+
+
 def _add_demo_args(p):
     p.add_argument("--root", required=True, help="demo root: ARCTIC layout (raw_seqs/, meta/) or DexMachina folder")
     p.add_argument("--format", default="arctic", choices=["arctic", "dexmachina"])
@@ -338,6 +365,23 @@ def build_parser() -> argparse.ArgumentParser:
     ec.add_argument("--json", action="store_true")
     ec.set_defaults(func=cmd_env_check)
 
+    tr = sub.add_parser("train", help="training stages (imitator, encoder, residual, baseline, ablations, pipeline)")
+    tr.add_argument("stage", choices=["imitator", "encoder", "residual", "baseline", "residual-novoc",
+                                      "residual-nofield", "pipeline"])
+    tr.add_argument("--hand", default="allegro")
+    tr.add_argument("--task", required=True)
+    tr.add_argument("--root", required=True)
+    tr.add_argument("--preset", default="quickstart", help="configs/train/<preset>.yaml: paper, quickstart, or a path")
+    tr.add_argument("--run-dir", required=True)
+    tr.add_argument("--epochs", type=int, default=None, help="override the preset's budget (for chunked runs: "
+                    "the total to reach, continued with --resume)")
+    tr.add_argument("--resume", action="store_true")
+    tr.add_argument("--device", default=None)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--json", action="store_true", help="no progress bar; print the summary as JSON")
+    tr.add_argument("overrides", nargs="*", help="key=value preset overrides, e.g. ppo.lr=1e-4 ppo.num_envs=64")
+    tr.set_defaults(func=cmd_train)
+
     pr = sub.add_parser("profile", help="per-stage timings").add_subparsers(dest="sub", required=True)
     pf = pr.add_parser("field", help="force-field pipeline per control step")
     pf.add_argument("--nworld", type=int, default=256)
@@ -358,7 +402,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # key=value overrides may sit anywhere after `train STAGE`
+        if hasattr(args, "overrides") and all("=" in x and not x.startswith("-") for x in extra):
+            args.overrides = list(args.overrides) + extra
+        else:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         rc = args.func(args)
     except FoldError as e:

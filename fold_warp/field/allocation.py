@@ -211,8 +211,9 @@ class ProxSuiteAllocator:
         e = [n + self.mu * (s1 * t1 + s2 * t2) for s1 in (1, -1) for s2 in (1, -1)]
         return np.stack(e, axis=-1)
 
-    def build(self, p, n, m, w):
-        """Per world (H, g, C, l, u, active, Bk) of the QP over the active anchors."""
+    def build(self, p, n, m, w, part=None):
+        """Per world (H, g, C, l, u, active, Bk) of the QP over the active anchors; a (B, 7) `w` is a
+        generalized force (root wrench + hinge torque, needs `part`)."""
         out = []
         for b in range(len(p)):
             act = np.flatnonzero(m[b])
@@ -221,6 +222,11 @@ class ProxSuiteAllocator:
                 out.append(None)
                 continue
             G = wrench_matrix(p[b, act])
+            if w.shape[1] == 7:  # generalized force: add the hinge row (top part, axis [0, 0, -1])
+                if part is None:
+                    raise AllocationError("a 7-d generalized force needs the anchors' part ids")
+                top = (np.asarray(part)[act] == 0).astype(float)
+                G = np.concatenate([G, (-G[5:6] * np.repeat(top, 3)[None])], 0)
             C, lo, hi = admissible_set(n[b, act], self.mu, self.fmax)
             k = len(act)
             Cb = np.zeros((5 * k, 3 * k))
@@ -253,11 +259,11 @@ class ProxSuiteAllocator:
             out.append((H, g, Cb, lo, hi, act, Bk))
         return out
 
-    def __call__(self, p, n, m, w, warm: bool = False):
+    def __call__(self, p, n, m, w, warm: bool = False, part=None):
         from proxsuite import proxqp
 
         B, N, _ = p.shape
-        probs = self.build(p, n, m, w)
+        probs = self.build(p, n, m, w, part)
         forces = np.zeros((B, N, 3))
         status = np.zeros(B, dtype=int)
         iters = np.zeros(B, dtype=int)
@@ -308,7 +314,8 @@ class ProxSuiteAllocator:
             gap[b] = res.info.duality_gap
             status[b] = 0 if res.info.status == solved else 4
             self._prev[b] = (act.tobytes(), x.copy(), np.asarray(res.y).copy(), np.asarray(res.z).copy())
-        return forces, AllocationInfo(status, iters, objective(forces, p, w, self.lam), gap)
+        obj = objective(forces, p, w[:, :6], self.lam) if w.shape[1] == 6 else np.zeros(B)
+        return forces, AllocationInfo(status, iters, obj, gap)
 
     @staticmethod
     def kkt_residual(H, g, C, lo, hi, x, z) -> float:

@@ -121,6 +121,7 @@ class FoldEnv:
         rng = np.concatenate([np.maximum(m.jnt_range[j, 1] - m.jnt_range[j, 0], 1e-3) for j in act_j])
         self.joint_ranges = t(rng)
         self.r_finger_ctrl = torch.cat([self.r_ctrl[:, fa] for fa in self.finger_act], 1)
+        self.finger_act_qpos = torch.as_tensor(np.concatenate([m.jnt_qposadr[j] for j in act_j]), device=self.tdev)
         self.home_wrist = t(np.concatenate([scene.home_qpos[h.wrist_qpos] for h in H]))
         a = scene.obj_root_qpos
         self.obj_q = slice(a, a + 7)
@@ -190,6 +191,8 @@ class FoldEnv:
         self.ep_terms = {}
         self.prev = None
         self.latent = torch.zeros(W, LATENT_DIM, device=self.tdev)
+        self.latent_fn = None
+        self._part_tensor = torch.as_tensor(np.asarray(scene.anchors.part), dtype=torch.long, device=self.tdev)
         self.field = None
         if config.field and not self.imitator:
             self.field = ForceField(scene, self.sim, clip, FieldConfig(**config.field_config))
@@ -310,6 +313,8 @@ class FoldEnv:
                       self.scene.obj_bodies["bottom"], self.cstats)
         if self.field is not None:
             self.field.compute()
+            if self.latent_fn is not None:  # the frozen field encoder, set by the trainer
+                self.latent = self.latent_fn(self)
         terms, info = self._rewards(a)
         reward = R.total_reward(terms, self.weights)
         obs = self.observations()
@@ -457,11 +462,53 @@ class FoldEnv:
         parts = [q[:, self.finger_qpos], v[:, self.finger_qvel], wpos.reshape(self.nworld, -1),
                  wquat.reshape(self.nworld, -1), pos, quat, lv, av, al[:, None], alv[:, None],
                  self.r_pos[tn] - pos, rot_delta, (self.r_alpha[tn] - al)[:, None],
-                 (self.r_wrist_pos[tn] - wpos).reshape(self.nworld, -1), wrot_delta, d,
+                 (self.r_wrist_pos[tn] - wpos).reshape(self.nworld, -1), wrot_delta,
+                 self.r_finger_ctrl[tn] - q[:, self.finger_act_qpos], d,
                  (tt.float() / max(self.T - 1, 1))[:, None]]
         if self.config.mode == "residual":
             parts.append(self.latent)
         return torch.cat(parts, 1)
+
+    # ------------------------------------------------------------------ exact resume
+    # the state, and the kinematics the observations read (after a MuJoCo step these describe the
+    # state before the last integration; restoring them instead of recomputing keeps resumes exact)
+    _SIM_FIELDS = ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "xfrc_applied", "qfrc_applied", "time",
+                   "xpos", "xquat", "xmat", "xipos", "site_xpos", "site_xmat", "geom_xpos", "geom_xmat", "qfrc_bias")
+
+    def state_dict(self) -> dict:
+        """Everything a resumed run needs to continue bit-for-bit (CPU): simulator state, reset
+        states, per-world episode state, VOC gains and curriculum, random generator."""
+        import warp as wp
+
+        out = {k: wp.to_torch(getattr(self.sim.d, k)).clone().cpu() for k in self._SIM_FIELDS}
+        out.update({f"reset_{k}": v.clone().cpu() for k, v in self._reset_views.items()})
+        for k in ("t", "ep_start", "kp_gain", "kv_gain", "force_range", "ep_return"):
+            out[k] = getattr(self, k).clone().cpu()
+        out["ep_terms"] = {k: v.clone().cpu() for k, v in self.ep_terms.items()}
+        out["prev"] = None if self.prev is None else {k: v.clone().cpu() for k, v in self.prev.items()}
+        out["gen"] = self.gen.get_state()
+        out["latent"] = self.latent.clone().cpu()
+        if self.field is not None:
+            out["field_world_pos"] = wp.to_torch(self.field.world_pos).clone().cpu()
+        out["voc"] = self.voc.state_dict()
+        return out
+
+    def load_state_dict(self, s: dict) -> None:
+        import warp as wp
+
+        for k in self._SIM_FIELDS:
+            wp.to_torch(getattr(self.sim.d, k)).copy_(s[k].to(self.tdev))
+        for k, v in self._reset_views.items():
+            v.copy_(s[f"reset_{k}"].to(self.tdev))
+        for k in ("t", "ep_start", "kp_gain", "kv_gain", "force_range", "ep_return"):
+            getattr(self, k).copy_(s[k].to(self.tdev))
+        self.ep_terms = {k: v.to(self.tdev) for k, v in s["ep_terms"].items()}
+        self.prev = None if s["prev"] is None else {k: v.to(self.tdev) for k, v in s["prev"].items()}
+        self.gen.set_state(s["gen"])
+        self.voc.load_state_dict(s["voc"])
+        self.latent.copy_(s["latent"].to(self.tdev))
+        if self.field is not None and "field_world_pos" in s:
+            wp.to_torch(self.field.world_pos).copy_(s["field_world_pos"].to(self.tdev))
 
     def reference_action(self):
         """Actions that command exactly the reference at t+1 (zero wrist offset, reference fingers)."""

@@ -1,0 +1,132 @@
+"""PointNet-style field encoder (paper App. "Compensatory Force-Field Encoding").
+
+Per anchor: position, normal, force (scaled), log force magnitude, activity flag and a learned
+part embedding -> shared MLP; pooled by mean, max and force-magnitude-weighted mean, globally and
+per object part (9 pooled vectors), concatenated and mapped to a 128-d latent. Invariant to the
+anchor order. A local decoder reconstructs each anchor's force from the latent and the anchor's
+geometry; an auxiliary head predicts the 7-d generalized force. Loss: SmoothL1 on forces +
+beta_w SmoothL1 on the generalized force + beta_d (1 - cos) on active anchors' force directions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from fold_warp.rl.ppo import mlp
+
+
+class FieldEncoder(nn.Module):
+    def __init__(self, latent_dim: int = 128, hidden: int = 128, part_dim: int = 8, force_scale: float = 10.0):
+        super().__init__()
+        self.part_emb = nn.Embedding(2, part_dim)
+        self.point = mlp(11 + part_dim, (hidden, hidden), hidden)
+        self.head = mlp(9 * hidden, (256,), latent_dim)
+        self.decoder = mlp(latent_dim + 6 + part_dim, (256, 128), 3)
+        self.aux = mlp(latent_dim, (128,), 7)
+        self.register_buffer("force_scale", torch.tensor(float(force_scale)))
+        self.latent_dim = latent_dim
+
+    def _features(self, pos, nrm, force, active, part):
+        f = force / self.force_scale
+        mag = force.norm(dim=-1, keepdim=True)
+        pe = self.part_emb(part).expand(pos.shape[0], -1, -1)
+        x = torch.cat([pos * 10.0, nrm, f, torch.log1p(mag), active.float()[..., None], pe], -1)
+        return self.point(x), mag.squeeze(-1), pe
+
+    def forward(self, pos, nrm, force, active, part):
+        """pos/nrm/force (B, N, 3), active (B, N) bool, part (N,) long -> latent (B, latent_dim)."""
+        h, mag, _ = self._features(pos, nrm, force, active, part)
+        pooled = []
+        for sel in (None, 0, 1):
+            m = torch.ones_like(mag) if sel is None else (part == sel).float().expand_as(mag)
+            cnt = m.sum(1, keepdim=True).clamp_min(1.0)
+            mean = (h * m[..., None]).sum(1) / cnt
+            mx = torch.where(m[..., None] > 0, h, torch.full_like(h, -1e4)).max(1).values
+            w = mag * m
+            ws = w.sum(1, keepdim=True)
+            wmean = torch.where(ws > 1e-9, (h * w[..., None]).sum(1) / ws.clamp_min(1e-9), mean)
+            pooled += [mean, mx, wmean]
+        return self.head(torch.cat(pooled, -1))
+
+    def decode(self, z, pos, nrm, part):
+        pe = self.part_emb(part).expand(pos.shape[0], -1, -1)
+        zz = z[:, None, :].expand(-1, pos.shape[1], -1)
+        return self.decoder(torch.cat([zz, pos * 10.0, nrm, pe], -1)) * self.force_scale
+
+    def loss(self, batch, beta_w: float = 0.1, beta_d: float = 0.1):
+        pos, nrm, force, active, part, gen = batch
+        z = self(pos, nrm, force, active, part)
+        pred = self.decode(z, pos, nrm, part)
+        l_f = nn.functional.smooth_l1_loss(pred / self.force_scale, force / self.force_scale)
+        l_w = nn.functional.smooth_l1_loss(self.aux(z) / self.force_scale, gen / self.force_scale)
+        strong = active & (force.norm(dim=-1) > 1e-3)
+        if strong.any():
+            cos = nn.functional.cosine_similarity(pred[strong], force[strong], dim=-1)
+            l_d = (1.0 - cos).mean()
+        else:
+            l_d = torch.zeros((), device=pos.device)
+        return l_f + beta_w * l_w + beta_d * l_d, {"force": l_f.item(), "gen": l_w.item(), "dir": l_d.item()}
+
+
+def dataset_tensors(ds: dict, device="cpu"):
+    t = lambda k, dt=torch.float32: torch.as_tensor(ds[k], dtype=dt, device=device)  # noqa: E731
+    return (t("pos"), t("normal"), t("force"), torch.as_tensor(ds["active"], dtype=torch.bool, device=device),
+            torch.as_tensor(ds["part"], dtype=torch.long, device=device), t("gen"))
+
+
+def train_encoder(ds: dict, epochs: int = 300, batch: int = 256, lr: float = 1e-3, beta_w: float = 0.1,
+                  beta_d: float = 0.1, device="cpu", seed: int = 0, latent_dim: int = 128, progress: bool = False):
+    """Fit the encoder/decoder on a field dataset; returns (model, history of epoch losses)."""
+    torch.manual_seed(seed)
+    data = dataset_tensors(ds, device)
+    scale = float(np.percentile(np.linalg.norm(ds["force"], axis=-1)[ds["active"]], 95)) if ds["active"].any() else 1.0
+    model = FieldEncoder(latent_dim, force_scale=max(scale, 1e-3)).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    n = data[0].shape[0]
+    g = torch.Generator(device="cpu").manual_seed(seed)
+    hist = []
+    it = range(epochs)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="field encoder", unit="epoch")
+    for _ in it:
+        perm = torch.randperm(n, generator=g)
+        tot = 0.0
+        for s in range(0, n, batch):
+            i = perm[s:s + batch].to(device)
+            b = tuple(x[i] if k != 4 else x for k, x in enumerate(data))
+            loss, _ = model.loss(b, beta_w, beta_d)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            tot += loss.item() * len(i)
+        hist.append(tot / n)
+        if progress:
+            it.set_postfix(loss=f"{hist[-1]:.4f}")
+    return model, hist
+
+
+def field_latent_fn(model: FieldEncoder):
+    """A FoldEnv.latent_fn: the frozen encoder applied to the env's current field."""
+    import warp as wp
+
+    model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+
+    def fn(env):
+        ff = env.field
+        ws = ff.warp_solver
+        pos = wp.to_torch(ws.pos).float()
+        nrm = wp.to_torch(ws.nrm).float()
+        force = wp.to_torch(ff.forces)
+        active = wp.to_torch(ff.mask).bool()
+        part = env._part_tensor
+        with torch.no_grad():
+            return model(pos, nrm, force, active, part)
+
+    return fn
