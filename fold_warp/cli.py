@@ -264,28 +264,50 @@ def cmd_quickstart(args):
     for name, built in QUICKSTART_STAGES:
         print(f"  [{'built' if built else 'not built yet'}] {name}")
     res = sim_check("allegro", "box", nworld=4, steps=30, device=args.device)
-    print("\n[1/4] simulation check (allegro + box, 4 worlds, 30 control steps):")
+    print("\n[1/5] simulation check (allegro + box, 4 worlds, 30 control steps):")
     _print(res, False)
     t = time.time()
     write_arctic(out / "demos", sequences=["s01/box_use_01"], seed=0)
     clip = load_clip(task, out / "demos")
-    print(f"\n[2/4] synthetic demo {clip.demo.name} -> task {task}: {clip.n_steps} control steps "
+    print(f"\n[2/5] synthetic demo {clip.demo.name} -> task {task}: {clip.n_steps} control steps "
           f"({time.time() - t:.1f} s, ARCTIC layout under {out / 'demos'})")
     t = time.time()
     scene = build_scene("allegro", "box")
     ref = retarget(scene, clip)
     path = ref.save(out / "references" / f"allegro__{task}.npz")
     m = ref.metrics
-    print(f"[3/4] retargeted to allegro in {time.time() - t:.1f} s: fingertip error {m['fingertip_err_mm_mean']:.1f} mm "
+    print(f"[3/5] retargeted to allegro in {time.time() - t:.1f} s: fingertip error {m['fingertip_err_mm_mean']:.1f} mm "
           f"mean, penetration <= {m['penetration_mm_max']:.1f} mm -> {path}")
     from fold_warp.sim.batch import resolve_device
 
     ff = make_field(scene, clip, ref, 8, resolve_device(args.device))
     tf = time_field(ff, repeats=3, graph=False)
     o = ff.outputs()
-    print(f"[4/4] force field, 8 worlds x {ff.nanchor} anchors: {tf['total_ms']:.1f} ms/step, active anchors "
+    print(f"[4/5] force field, 8 worlds x {ff.nanchor} anchors: {tf['total_ms']:.1f} ms/step, active anchors "
           f"{tf['active_anchors']}, |wrench| {np.linalg.norm(o['wrench_cmd'], axis=1).mean():.2f} (mean), "
           f"fit residual {np.linalg.norm(o['wrench_cmd'] - o['wrench_achieved'], axis=1).mean():.3f}")
+    from fold_warp.rl import TrainConfig, train
+
+    t = time.time()
+    res = {}
+    for st in ("imitator", "encoder", "residual"):
+        cfg = TrainConfig(hand="allegro", task=task, root=str(out / "demos"), run_dir=str(out / "train" / st),
+                          preset="quickstart", device=args.device, overrides={"encoder.samples_per_step": 1})
+        latest = Path(cfg.run_dir) / "checkpoints" / "latest.pt"
+        summary = Path(cfg.run_dir) / "summary.json"
+        if summary.exists():  # a rerun of the quickstart reuses finished stages
+            res[st] = json.loads(summary.read_text())
+            continue
+        if latest.exists() or (Path(cfg.run_dir) / "config.yaml").exists():
+            import shutil
+
+            shutil.rmtree(cfg.run_dir)
+        res[st] = train(st, cfg, progress=False)
+    print(f"[5/5] training pipeline (quickstart preset, {time.time() - t:.0f} s): imitator "
+          f"{res['imitator']['epochs']} epochs, encoder loss {res['encoder']['first_loss']:.3f} -> "
+          f"{res['encoder']['final_loss']:.3f}, residual {res['residual']['epochs']} epochs (mean step reward "
+          f"{res['residual']['final_mean_reward']:.3f}, VOC zero at epoch {res['residual']['voc_zero_epoch']}) "
+          f"-> {out / 'train'}")
     missing = [n for n, b in QUICKSTART_STAGES if not b]
     print(f"\n{len(missing)} stages are not built yet in this version: " + "; ".join(missing))
     return 0

@@ -239,3 +239,10 @@ def test_env_check_cli(synth_root, tmp_path, capsys):
         assert k in res
     assert set(res["rewards"]) >= {"task", "imitation", "joint_ref", "contact", "motion", "high_force", "action"}
     assert res["voc_pos_err_cm"] < 1.0 and res["nan_worlds"] == 0
+
+
+def test_field_latent_switch_for_other_methods(env_setup):
+    base = _env(env_setup, mode="baseline", field=True, nworld=2)
+    chord = _env(env_setup, mode="baseline", field=True, nworld=2, latent_in_obs=True)
+    res = _env(env_setup, mode="residual", field=True, nworld=2)
+    assert chord.obs_dim == base.obs_dim + 128 == res.obs_dim

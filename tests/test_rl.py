@@ -191,3 +191,7 @@ def test_pipeline_cli(synth_root, tmp_path, capsys):
     assert out["residual"]["epochs"] == 2
     for st in ("imitator", "encoder", "residual"):
         assert (tmp_path / "p" / st / "summary.json").exists() and (tmp_path / "p" / st / "config.yaml").exists()
+        assert list((tmp_path / "p" / st / "tb").glob("events.out.tfevents.*"))  # TensorBoard scalars
+    lines = (tmp_path / "p" / "residual" / "scalars.jsonl").read_text().splitlines()
+    last = json.loads(lines[-1])
+    assert {"reward/task", "reward/contact", "loss/policy_loss", "voc/kp_upper", "field/active_anchors"} <= set(last)

@@ -19,6 +19,7 @@ after_zero_epochs: 1500
 bc_warmstart_steps: 2000   # behaviour-cloning warm start of the imitator/baseline actor on the reference actions
 checkpoint_every: 100
 residual_scale: 0.1
+append_field_latent: false   # baseline stage + true = the CHORD-style integration (field latent appended to the observation)
 encoder:
   latent_dim: 128
   samples_per_step: 4

@@ -21,6 +21,7 @@ forced_zero_epoch: 4
 bc_warmstart_steps: 300   # behaviour-cloning warm start of the imitator/baseline actor on the reference actions
 checkpoint_every: 2
 residual_scale: 0.1
+append_field_latent: false   # baseline stage + true = the CHORD-style integration (field latent appended to the observation)
 encoder:
   latent_dim: 128
   samples_per_step: 2

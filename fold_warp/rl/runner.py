@@ -101,6 +101,11 @@ class Logger:
         except Exception:  # noqa: BLE001 - TensorBoard is optional
             self.tb = None
 
+    def close(self) -> None:
+        if self.tb is not None:
+            self.tb.flush()
+            self.tb.close()
+
     def log(self, epoch: int, scalars: dict) -> None:
         with open(self.path, "a") as f:
             f.write(json.dumps({"epoch": epoch, **{k: float(v) for k, v in scalars.items()}}) + "\n")
@@ -128,9 +133,10 @@ def _make_env(stage, scene, clip, ref, ppo_cfg, preset, config):
     from fold_warp.sim.voc import VOCCurriculum
 
     mode = {"imitator": "imitator", "baseline": "baseline"}.get(stage, "residual")
+    chord = bool(preset.get("append_field_latent", False)) and stage == "baseline"
     env_cfg = EnvConfig(mode=mode, rewards="dexmachina" if stage == "baseline" else "fold", random_start=True,
                         field=stage in ("residual", "residual-novoc", "residual-nofield", "baseline"),
-                        seed=config.seed)
+                        seed=config.seed, latent_in_obs=True if chord else None)
     voc = VOCCurriculum(clip.demo.T, enabled=stage in ("residual", "residual-nofield", "baseline"))
     if "forced_zero_epoch" in preset:
         voc.forced_zero = int(preset["forced_zero_epoch"])
@@ -191,6 +197,7 @@ def _train_encoder(config, preset, run, progress):
     log = Logger(run)
     for i, h in enumerate(hist):
         log.log(i, {"encoder/loss": h})
+    log.close()
     summary = {"stage": "encoder", "epochs": epochs, "samples": int(len(ds["gen"])), "final_loss": hist[-1],
                "first_loss": hist[0], "wall_s": time.time() - t0, "encoder": str(run / "encoder.pt")}
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -246,6 +253,11 @@ def _train_ppo(stage, config, preset, run, resume, progress):
                 env.latent_fn = field_latent_fn(load_encoder(enc / "encoder.pt", dev))
     else:
         policy = ActorCritic(obs_dim, act_dim, ppo_cfg.hidden, ppo_cfg.init_log_std).to(dev)
+        if env.latent_in_obs:  # the CHORD-style switch: the baseline also sees the field latent
+            enc = Path(config.encoder_run) if config.encoder_run else run.parent / "encoder"
+            from fold_warp.field.encoder import field_latent_fn
+
+            env.latent_fn = field_latent_fn(load_encoder(enc / "encoder.pt", dev))
     algo = PPO(policy, ppo_cfg)
     gen = torch.Generator(device=dev).manual_seed(config.seed + 1)
     bc_steps = int(preset.get("bc_warmstart_steps", 0))
@@ -334,6 +346,7 @@ def _train_ppo(stage, config, preset, run, resume, progress):
         if e_zero is not None and done_epoch >= e_zero + int(preset.get("after_zero_epochs", 1500)):
             break
     _save_policy(policy, obs_dim, act_dim, ppo_cfg, run / "checkpoints" / "policy.pt", stage)
+    log.close()
     summary = {"stage": stage, "hand": config.hand, "task": clip.task.name, "epochs": done_epoch,
                "env_steps": int(env.nworld * ppo_cfg.horizon * done_epoch),
                "wall_s": time.time() - t_start, "final_mean_reward": mean_r,

@@ -40,6 +40,8 @@ class EnvConfig:
     term_rot: float = 0.6981  # rad (40 deg)
     field: bool = True
     hands_away: bool = False  # diagnostics: hold the hands at their home pose (VOC-only tracking)
+    latent_in_obs: bool | None = None  # append the 128-d field latent (None: residual mode only;
+    # True in another mode = the CHORD-style integration: the latent appended to that method's input)
     seed: int = 0
     field_config: dict = dc_field(default_factory=dict)
 
@@ -72,6 +74,7 @@ class FoldEnv:
         self.nworld = W = int(nworld)
         self.T = clip.n_steps
         self.imitator = config.mode == "imitator"
+        self.latent_in_obs = config.mode == "residual" if config.latent_in_obs is None else bool(config.latent_in_obs)
         self.sim = BatchSim(scene.model, W, self.device, substeps=1 if self.imitator else 2,
                             home_qpos=reference.qpos[0], home_ctrl=reference.ctrl[0])
         self.substeps = 2
@@ -465,7 +468,7 @@ class FoldEnv:
                  (self.r_wrist_pos[tn] - wpos).reshape(self.nworld, -1), wrot_delta,
                  self.r_finger_ctrl[tn] - q[:, self.finger_act_qpos], d,
                  (tt.float() / max(self.T - 1, 1))[:, None]]
-        if self.config.mode == "residual":
+        if self.latent_in_obs:
             parts.append(self.latent)
         return torch.cat(parts, 1)
 
