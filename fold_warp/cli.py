@@ -25,8 +25,8 @@ QUICKSTART_STAGES = [
     ("hand imitator (stage 1 PPO)", True),
     ("offline field dataset and field encoder", True),
     ("residual policy with VOC curriculum (stage 2 PPO)", True),
-    ("zero-assistance evaluation and report", False),
-    ("USD export of a rollout", False),
+    ("zero-assistance evaluation and report", True),
+    ("USD export of a rollout", True),
 ]
 
 
@@ -241,6 +241,49 @@ def cmd_train(args):
     print(json.dumps(out, indent=2, default=float))
 
 
+def cmd_evaluate(args):
+    from fold_warp.eval.evaluate import evaluate
+
+    res = evaluate(args.run_dir, args.episodes, args.device)
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(f"wrote {Path(args.run_dir) / 'eval.json'}")
+        _print(res["aggregate"], False)
+
+
+def cmd_report(args):
+    from fold_warp.eval.report import report
+
+    res = report(args.runs, args.out)
+    print(Path(res["report"]).read_text())
+    print(f"wrote {res['report']}, {res['csv']}, " + ", ".join(res["plots"]))
+
+
+def cmd_export_usd(args):
+    from fold_warp.export.usd import export_run
+
+    frames = None
+    if args.frames:
+        a, b = args.frames.split(":")
+        frames = (int(a), int(b))
+    worlds = tuple(int(w) for w in args.worlds.split(","))
+    print(f"wrote {export_run(args.run_dir, args.out, worlds, frames)}")
+
+
+def cmd_profile_train(args):
+    from fold_warp.profiling import profile_train
+
+    res = profile_train(args.hand, args.task, args.nworld, args.steps, args.device, args.root, args.nvtx)
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(f"stage-2 training, {res['nworld']} worlds on {res['device_name']} (ms per control step):")
+        for k, v in {**res["ms_per_control_step"], **res["field_stages_ms"]}.items():
+            print(f"  {k:>22}: {v:9.3f}")
+        print(f"  {'total':>22}: {res['total_ms']:9.3f}  ({res['env_steps_per_s']:,.0f} env steps/s)")
+
+
 def _add_demo_args(p):
     p.add_argument("--root", required=True, help="demo root: ARCTIC layout (raw_seqs/, meta/) or DexMachina folder")
     p.add_argument("--format", default="arctic", choices=["arctic", "dexmachina"])
@@ -264,26 +307,26 @@ def cmd_quickstart(args):
     for name, built in QUICKSTART_STAGES:
         print(f"  [{'built' if built else 'not built yet'}] {name}")
     res = sim_check("allegro", "box", nworld=4, steps=30, device=args.device)
-    print("\n[1/5] simulation check (allegro + box, 4 worlds, 30 control steps):")
+    print("\n[1/6] simulation check (allegro + box, 4 worlds, 30 control steps):")
     _print(res, False)
     t = time.time()
     write_arctic(out / "demos", sequences=["s01/box_use_01"], seed=0)
     clip = load_clip(task, out / "demos")
-    print(f"\n[2/5] synthetic demo {clip.demo.name} -> task {task}: {clip.n_steps} control steps "
+    print(f"\n[2/6] synthetic demo {clip.demo.name} -> task {task}: {clip.n_steps} control steps "
           f"({time.time() - t:.1f} s, ARCTIC layout under {out / 'demos'})")
     t = time.time()
     scene = build_scene("allegro", "box")
     ref = retarget(scene, clip)
     path = ref.save(out / "references" / f"allegro__{task}.npz")
     m = ref.metrics
-    print(f"[3/5] retargeted to allegro in {time.time() - t:.1f} s: fingertip error {m['fingertip_err_mm_mean']:.1f} mm "
+    print(f"[3/6] retargeted to allegro in {time.time() - t:.1f} s: fingertip error {m['fingertip_err_mm_mean']:.1f} mm "
           f"mean, penetration <= {m['penetration_mm_max']:.1f} mm -> {path}")
     from fold_warp.sim.batch import resolve_device
 
     ff = make_field(scene, clip, ref, 8, resolve_device(args.device))
     tf = time_field(ff, repeats=3, graph=False)
     o = ff.outputs()
-    print(f"[4/5] force field, 8 worlds x {ff.nanchor} anchors: {tf['total_ms']:.1f} ms/step, active anchors "
+    print(f"[4/6] force field, 8 worlds x {ff.nanchor} anchors: {tf['total_ms']:.1f} ms/step, active anchors "
           f"{tf['active_anchors']}, |wrench| {np.linalg.norm(o['wrench_cmd'], axis=1).mean():.2f} (mean), "
           f"fit residual {np.linalg.norm(o['wrench_cmd'] - o['wrench_achieved'], axis=1).mean():.3f}")
     from fold_warp.rl import TrainConfig, train
@@ -303,13 +346,33 @@ def cmd_quickstart(args):
 
             shutil.rmtree(cfg.run_dir)
         res[st] = train(st, cfg, progress=False)
-    print(f"[5/5] training pipeline (quickstart preset, {time.time() - t:.0f} s): imitator "
+    print(f"[5/6] training pipeline (quickstart preset, {time.time() - t:.0f} s): imitator "
           f"{res['imitator']['epochs']} epochs, encoder loss {res['encoder']['first_loss']:.3f} -> "
           f"{res['encoder']['final_loss']:.3f}, residual {res['residual']['epochs']} epochs (mean step reward "
           f"{res['residual']['final_mean_reward']:.3f}, VOC zero at epoch {res['residual']['voc_zero_epoch']}) "
           f"-> {out / 'train'}")
+    from fold_warp.eval.evaluate import evaluate
+    from fold_warp.eval.report import report
+    from fold_warp.export.usd import export_run
+
+    t = time.time()
+    runs = [out / "train" / "imitator", out / "train" / "residual"]
+    for r in runs:
+        evaluate(r, episodes=2, device=args.device)
+    rep = report(runs, out / "report")
+    usd = export_run(out / "train" / "residual", out / "rollout.usda", worlds=(0, 1), frames=(0, 120))
+    print(f"[6/6] zero-assistance evaluation, report and USD export ({time.time() - t:.0f} s):\n")
+    print(Path(rep["report"]).read_text().split("\n![")[0])
+    print("artefacts:")
+    for name, p in (("report", rep["report"]), ("metrics table", rep["csv"]),
+                    ("eval.json", out / "train" / "residual" / "eval.json"), ("USD rollout", usd)):
+        print(f"  {name:>14}: {p}")
+    print(f"  {'plots':>14}: " + ", ".join(rep["plots"]))
+    print("\nThe quickstart preset trains for a handful of epochs only: the numbers show the pipeline working,\n"
+          "not FoLD's results. Next: `fold-warp train pipeline --preset paper --device cuda ...` (README).")
     missing = [n for n, b in QUICKSTART_STAGES if not b]
-    print(f"\n{len(missing)} stages are not built yet in this version: " + "; ".join(missing))
+    if missing:
+        print(f"\n{len(missing)} stages are not built yet in this version: " + "; ".join(missing))
     return 0
 
 
@@ -404,6 +467,23 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("overrides", nargs="*", help="key=value preset overrides, e.g. ppo.lr=1e-4 ppo.num_envs=64")
     tr.set_defaults(func=cmd_train)
 
+    ev = sub.add_parser("evaluate", help="zero-assistance evaluation of a trained run (eval.json)")
+    ev.add_argument("--run-dir", required=True)
+    ev.add_argument("--episodes", type=int, default=1, help="rollouts (worlds); deterministic, so all agree")
+    ev.add_argument("--device", default=None)
+    ev.add_argument("--json", action="store_true")
+    ev.set_defaults(func=cmd_evaluate)
+    rp = sub.add_parser("report", help="tables (Markdown, CSV) and plots from evaluated runs")
+    rp.add_argument("--runs", nargs="+", required=True)
+    rp.add_argument("--out", required=True)
+    rp.set_defaults(func=cmd_report)
+    ux = sub.add_parser("export-usd", help="a run's evaluation rollout as a USD stage")
+    ux.add_argument("--run-dir", required=True)
+    ux.add_argument("--worlds", default="0")
+    ux.add_argument("--frames", default=None, help="a:b control steps")
+    ux.add_argument("--out", required=True, help="rollout.usda or .usd")
+    ux.set_defaults(func=cmd_export_usd)
+
     pr = sub.add_parser("profile", help="per-stage timings").add_subparsers(dest="sub", required=True)
     pf = pr.add_parser("field", help="force-field pipeline per control step")
     pf.add_argument("--nworld", type=int, default=256)
@@ -415,6 +495,16 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--device", default=None)
     pf.add_argument("--json", action="store_true")
     pf.set_defaults(func=cmd_profile_field)
+    pt = pr.add_parser("train", help="stage-2 training per control step: physics, field, encoder, policy, PPO")
+    pt.add_argument("--hand", default="allegro")
+    pt.add_argument("--task", default="box-30-230-s01-use_01")
+    pt.add_argument("--root", default=None, help="demo root (default: synthesise the task's sequence)")
+    pt.add_argument("--nworld", type=int, default=256)
+    pt.add_argument("--steps", type=int, default=16)
+    pt.add_argument("--nvtx", action="store_true", help="NVTX ranges per section (Nsight Systems)")
+    pt.add_argument("--device", default=None)
+    pt.add_argument("--json", action="store_true")
+    pt.set_defaults(func=cmd_profile_train)
 
     q = sub.add_parser("quickstart", help="run the whole pipeline on the embedded synthetic default")
     q.add_argument("--out", default="runs/quickstart")

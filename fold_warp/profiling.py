@@ -107,3 +107,62 @@ def _device_name(device: str) -> str:
     if str(device).startswith("cuda"):
         return wp.get_device(device).name
     return f"CPU ({platform.processor() or platform.machine()}, {__import__('os').cpu_count()} threads)"
+
+
+def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | None, root=None, nvtx: bool = False,
+                  hidden=(512, 256, 128)) -> dict:
+    """Per-stage time per control step of stage-2 training: the environment's sections (VOC,
+    physics, contact statistics, the field's own stages, the encoder, rewards/observations,
+    resets), policy inference and the PPO update (its time divided by the rollout horizon)."""
+    import torch
+    import warp as wp
+
+    from fold_warp.field.encoder import FieldEncoder, field_latent_fn
+    from fold_warp.rl.policies import ResidualPolicy
+    from fold_warp.rl.ppo import PPO, ActorCritic, PPOConfig, Rollout
+    from fold_warp.sim.batch import resolve_device
+    from fold_warp.sim.env import EnvConfig, FoldEnv
+
+    device = resolve_device(device)
+    scene, clip, ref = field_setup(hand, task, 256, root)
+    env = FoldEnv(scene, clip, ref, nworld, device, EnvConfig(mode="residual", random_start=True))
+    env.latent_fn = field_latent_fn(FieldEncoder().to(env.tdev))
+    obs = env.observations()
+    imit = ActorCritic(obs.shape[1] - 128, env.action_dim, hidden).to(env.tdev)
+    pol = ResidualPolicy(imit, obs.shape[1], env.action_dim, hidden=hidden).to(env.tdev)
+    cfg = PPOConfig(num_envs=nworld, horizon=16, minibatch=max(16 * nworld // 4, 1), mini_epochs=5, hidden=hidden)
+    algo = PPO(pol, cfg)
+    for _ in range(2):  # warm-up: compile and allocate
+        obs, *_ = env.step(pol.act(obs))
+    env.profile, env.nvtx = {}, nvtx
+    env.field.reset_timings()
+    t_pol = 0.0
+    buf = Rollout(cfg.horizon, nworld, obs.shape[1], env.action_dim, env.tdev)
+    for _ in range(steps):
+        wp.synchronize_device(device)
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            d = pol.dist(obs)
+            a = d.sample()
+            lp, v = d.log_prob(a).sum(-1), pol.value(obs)
+        wp.synchronize_device(device)
+        t_pol += time.perf_counter() - t0
+        nobs, r, done, _ = env.step(a)
+        if buf.k < cfg.horizon:
+            buf.add(obs, a, lp, v, r, done)
+        obs = nobs
+    with torch.no_grad():
+        buf.compute_gae(pol.value(obs), cfg.gamma, cfg.gae_lambda)
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    algo.update(buf)
+    wp.synchronize_device(device)
+    t_upd = (time.perf_counter() - t0) / max(buf.k, 1)
+    ms = {k: 1000.0 * v / steps for k, v in env.profile.items()}
+    ms["policy_inference"] = 1000.0 * t_pol / steps
+    ms["ppo_update_per_step"] = 1000.0 * t_upd
+    field_stages = {f"field.{k}": v for k, v in env.field.stage_ms().items() if k != "total"}
+    total = sum(ms.values())
+    return {"hand": hand, "task": task, "nworld": nworld, "steps": steps, "device": device,
+            "device_name": _device_name(device), "ms_per_control_step": ms, "field_stages_ms": field_stages,
+            "total_ms": total, "env_steps_per_s": nworld / (total / 1000.0)}

@@ -380,5 +380,34 @@ def _bc_warmstart(env, policy, steps: int, ppo_cfg):
 
 
 def _save_policy(policy, obs_dim, act_dim, ppo_cfg, path, stage):
-    _atomic_save({"stage": stage, "policy": policy.state_dict(), "obs_dim": obs_dim, "act_dim": act_dim,
-                  "hidden": list(ppo_cfg.hidden)}, path)
+    from fold_warp.rl.policies import ResidualPolicy
+
+    meta = {"stage": stage, "policy": policy.state_dict(), "obs_dim": obs_dim, "act_dim": act_dim,
+            "hidden": list(ppo_cfg.hidden), "kind": "actor_critic"}
+    if isinstance(policy, ResidualPolicy):
+        meta.update(kind="residual", scale=policy.scale, use_latent=policy.use_latent,
+                    imitator_obs_dim=int(policy.imitator.norm.mean.shape[0]),
+                    imitator_hidden=[m.out_features for m in policy.imitator.actor if hasattr(m, "out_features")][:-1])
+    _atomic_save(meta, path)
+
+
+def load_run_policy(run_dir, device="cpu"):
+    """The selected policy of a run (best.pt after the VOC reached zero, else policy.pt)."""
+    from fold_warp.rl.policies import ResidualPolicy
+
+    run = Path(run_dir)
+    path = run / "checkpoints" / "best.pt"
+    if not path.exists():
+        path = run / "checkpoints" / "policy.pt"
+    if not path.exists():
+        raise TrainError(f"{run}: no trained policy (checkpoints/policy.pt); train it first")
+    s = torch.load(path, map_location=device, weights_only=False)
+    if s.get("kind") == "residual":
+        imit = ActorCritic(s["imitator_obs_dim"], s["act_dim"], tuple(s["imitator_hidden"])).to(device)
+        p = ResidualPolicy(imit, s["obs_dim"], s["act_dim"], scale=s["scale"], hidden=tuple(s["hidden"]),
+                           use_latent=s["use_latent"]).to(device)
+    else:
+        p = ActorCritic(s["obs_dim"], s["act_dim"], tuple(s["hidden"])).to(device)
+    p.load_state_dict(s["policy"])
+    p.eval()
+    return p, path

@@ -39,6 +39,8 @@ class EnvConfig:
     term_pos: float = 0.15  # m (the evaluation's failure thresholds)
     term_rot: float = 0.6981  # rad (40 deg)
     field: bool = True
+    terminate_on_overflow: bool = True  # evaluation keeps going (the overflow is still counted)
+    nconmax: int = 128  # contacts per world (two hands grasping: 30-90)
     hands_away: bool = False  # diagnostics: hold the hands at their home pose (VOC-only tracking)
     latent_in_obs: bool | None = None  # append the 128-d field latent (None: residual mode only;
     # True in another mode = the CHORD-style integration: the latent appended to that method's input)
@@ -75,7 +77,7 @@ class FoldEnv:
         self.T = clip.n_steps
         self.imitator = config.mode == "imitator"
         self.latent_in_obs = config.mode == "residual" if config.latent_in_obs is None else bool(config.latent_in_obs)
-        self.sim = BatchSim(scene.model, W, self.device, substeps=1 if self.imitator else 2,
+        self.sim = BatchSim(scene.model, W, self.device, substeps=1 if self.imitator else 2, nconmax=config.nconmax,
                             home_qpos=reference.qpos[0], home_ctrl=reference.ctrl[0])
         self.substeps = 2
         self.voc = voc if voc is not None else VOCCurriculum(clip.demo.T, enabled=config.mode == "residual"
@@ -204,6 +206,8 @@ class FoldEnv:
         self._reset_views = {k: wp.to_torch(getattr(self.sim, f"_reset_{k}")) for k in ("qpos", "qvel", "ctrl")}
         self._ovf_prev = None
         self.steps = 0
+        self.profile = None  # a dict: per-section seconds are accumulated there (synchronising)
+        self.nvtx = False
         self.reset()
 
     # ------------------------------------------------------------------ helpers
@@ -279,9 +283,30 @@ class FoldEnv:
         return kp, tips, wpos, wquat / wquat.norm(dim=-1, keepdim=True).clamp_min(1e-9)
 
     # ------------------------------------------------------------------ step
+    def _mark(self, name, t0):
+        """Profiling: close section `name` opened at t0 (no-op unless self.profile is a dict)."""
+        if self.profile is None:
+            return 0.0
+        import time
+
+        import warp as wp
+
+        wp.synchronize_device(self.device)
+        t1 = time.perf_counter()
+        self.profile[name] = self.profile.get(name, 0.0) + (t1 - t0)
+        if self.nvtx and self.tdev.type == "cuda":
+            import torch
+
+            torch.cuda.nvtx.range_pop()
+            torch.cuda.nvtx.range_push(name)
+        return t1
+
     def step(self, actions):
+        import time
+
         import torch
 
+        t0 = time.perf_counter() if self.profile is not None else 0.0
         from fold_warp.kernels.rewards import contact_stats
 
         a = torch.clamp(torch.as_tensor(actions, dtype=torch.float32, device=self.tdev), -1.0, 1.0)
@@ -302,22 +327,28 @@ class FoldEnv:
                 ctrl[:, self.wrist_act[s]] = self.r_wrist_q[t_next, s] + scale * aw
                 ctrl[:, self.finger_act[s]] = self.finger_lo[s] + 0.5 * (af + 1.0) * (self.finger_hi[s] - self.finger_lo[s])
         if self.imitator:
-            t0 = self.t.long()
+            t_cur = self.t.long()
+            t0 = self._mark("actions", t0)
             for k in range(self.substeps):
                 u = (k + 1) / self.substeps
-                self._prescribe(t0, t_next, u)
+                self._prescribe(t_cur, t_next, u)
                 self.sim.step()
-            self._prescribe(t0, t_next, 1.0)
+            self._prescribe(t_cur, t_next, 1.0)
         else:
             self._apply_voc(t_next)
+            t0 = self._mark("actions_voc", t0)
             self.sim.step()
+        t0 = self._mark("physics", t0)
         self.t += 1
         contact_stats(self.sim.m, self.sim.d, self.tables, self.scene.obj_bodies["top"],
                       self.scene.obj_bodies["bottom"], self.cstats)
+        t0 = self._mark("contact_stats", t0)
         if self.field is not None:
-            self.field.compute()
+            self.field.compute(timed=self.profile is not None)
+            t0 = self._mark("field", t0)
             if self.latent_fn is not None:  # the frozen field encoder, set by the trainer
                 self.latent = self.latent_fn(self)
+                t0 = self._mark("encoder", t0)
         terms, info = self._rewards(a)
         reward = R.total_reward(terms, self.weights)
         obs = self.observations()
@@ -331,9 +362,11 @@ class FoldEnv:
         info["episode_return"] = self.ep_return.clone()
         info["episode_terms"] = {k: v.clone() for k, v in self.ep_terms.items()}
         self.steps += 1
+        t0 = self._mark("rewards_obs", t0)
         if done.any():
             self.reset(done)
             obs = self.observations()
+        self._mark("resets", t0)
         return obs, reward, done, info
 
     def _apply_voc(self, tn):
@@ -433,7 +466,8 @@ class FoldEnv:
         overflow = ovf > self._ovf_prev  # overflowed during this step (contact/constraint buffers)
         self._ovf_prev = ovf.clone()
         info["overflow"] = overflow
-        bad = bad | overflow
+        if self.config.terminate_on_overflow:
+            bad = bad | overflow
         info["failed"] = fail
         info["nan"] = bad
         info["timeout"] = end

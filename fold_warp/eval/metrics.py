@@ -1,0 +1,109 @@
+"""The paper's evaluation metrics (App. "Evaluation Protocol") and their macro-averages.
+
+SR = L / T, L = consecutive post-action frames from the start before the root-position error
+exceeds 0.15 m or the root-rotation error exceeds 40 deg; mean root-position (cm), geodesic
+root-rotation (deg) and articulation (deg) errors over the whole trajectory, including frames after
+a violation. ADD-AUC (DexMachina): per part, the mean distance between object vertices (sampled
+with a fixed seed) at the actual and the reference pose, accuracy below thresholds 0.01..0.09 m,
+averaged over the thresholds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fold_warp.errors import FoldError
+
+POS_THRESH, ROT_THRESH_DEG = 0.15, 40.0
+DIVERGED_POS = 10.0  # m: a root this far from the reference means the simulation blew up
+
+
+def _geodesic_deg(q, r):
+    q = np.asarray(q, np.float64)
+    r = np.asarray(r, np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    r = r / np.linalg.norm(r, axis=-1, keepdims=True)
+    d = np.clip(np.abs((q * r).sum(-1)), 0.0, 1.0)
+    return np.degrees(2.0 * np.arccos(d))
+
+
+def frame_errors(pos, quat, arti, ref_pos, ref_quat, ref_arti) -> dict:
+    pos, ref_pos = np.asarray(pos, np.float64), np.asarray(ref_pos, np.float64)
+    if pos.shape != ref_pos.shape or pos.ndim != 2 or pos.shape[1] != 3:
+        raise FoldError(f"trajectory_metrics: positions must both be (T, 3), got {pos.shape} and {ref_pos.shape}")
+    if np.shape(quat) != (len(pos), 4) or np.shape(ref_quat) != (len(pos), 4):
+        raise FoldError("trajectory_metrics: quaternions must be (T, 4) w, x, y, z")
+    if np.shape(arti) != (len(pos),) or np.shape(ref_arti) != (len(pos),):
+        raise FoldError("trajectory_metrics: articulations must be (T,)")
+    return {"pos_m": np.linalg.norm(pos - ref_pos, axis=-1), "rot_deg": _geodesic_deg(quat, ref_quat),
+            "joint_deg": np.degrees(np.abs(np.asarray(arti, np.float64) - np.asarray(ref_arti, np.float64)))}
+
+
+def trajectory_metrics(pos, quat, arti, ref_pos, ref_quat, ref_arti, pos_thresh: float = POS_THRESH,
+                       rot_thresh_deg: float = ROT_THRESH_DEG) -> dict:
+    """One rollout: `sr`, `pos_cm`, `rot_deg`, `joint_deg` (+ `diverged`, `length`)."""
+    e = frame_errors(pos, quat, arti, ref_pos, ref_quat, ref_arti)
+    T = len(e["pos_m"])
+    finite = np.isfinite(e["pos_m"]) & np.isfinite(e["rot_deg"]) & np.isfinite(e["joint_deg"])
+    fail = (e["pos_m"] > pos_thresh) | (e["rot_deg"] > rot_thresh_deg) | ~finite
+    L = int(np.argmax(fail)) if fail.any() else T
+    diverged = bool((~finite).any() or (np.nan_to_num(e["pos_m"], nan=np.inf) > DIVERGED_POS).any())
+    return {"sr": L / T if T else 0.0, "pos_cm": 100.0 * float(np.nanmean(e["pos_m"])),
+            "rot_deg": float(np.nanmean(e["rot_deg"])), "joint_deg": float(np.nanmean(e["joint_deg"])),
+            "length": L, "frames": T, "diverged": diverged}
+
+
+def add_auc(part_points: dict, pos, quat, arti, ref_pos, ref_quat, ref_arti, thresholds=None) -> dict:
+    """ADD-AUC per part (`part_points`: name -> (P, 3) canonical points; 'top' follows the hinge)."""
+    from fold_warp.data.demo import hinge_rot
+    from fold_warp.geometry import quat_to_mat
+
+    thr = np.linspace(0.01, 0.09, 9) if thresholds is None else np.asarray(thresholds)
+    R, Rr = quat_to_mat(np.asarray(quat)), quat_to_mat(np.asarray(ref_quat))
+    out = {}
+    for name, pts in part_points.items():
+        A, B = R, Rr
+        if name == "top":
+            A, B = R @ hinge_rot(np.asarray(arti)), Rr @ hinge_rot(np.asarray(ref_arti))
+        wa = np.einsum("tij,pj->tpi", A, pts) + np.asarray(pos)[:, None]
+        wb = np.einsum("tij,pj->tpi", B, pts) + np.asarray(ref_pos)[:, None]
+        add = np.linalg.norm(wa - wb, axis=-1).mean(-1)
+        out[name] = float(np.mean([(add < t).mean() for t in thr]))
+    return out
+
+
+def sample_part_points(obj, n: int = 500, seed: int = 0) -> dict:
+    """Fixed-seed surface points of each part (canonical frame) for ADD-AUC."""
+    from fold_warp.assets.objects import PART_BOTTOM, PART_TOP
+
+    import trimesh
+
+    out = {}
+    for name, pid in (("top", PART_TOP), ("bottom", PART_BOTTOM)):
+        pts, _ = trimesh.sample.sample_surface(obj.part_mesh(pid), n, seed=seed)
+        out[name] = np.asarray(pts)
+    return out
+
+
+KEYS = ("sr", "pos_cm", "rot_deg", "joint_deg", "contact_mean")
+
+
+def aggregate(cells: list) -> dict:
+    """Macro-averages: `cells` are dicts with hand, task, method and metric keys. A (hand, task)
+    cell diverged for any method is excluded for every method and listed."""
+    diverged = sorted({(c["hand"], c["task"]) for c in cells if c.get("diverged")})
+    kept = [c for c in cells if (c["hand"], c["task"]) not in diverged]
+    methods = sorted({c["method"] for c in cells})
+    hands = sorted({c["hand"] for c in cells})
+    per_hand, overall = {}, {}
+    for m in methods:
+        per_hand[m] = {}
+        for h in hands:
+            cs = [c for c in kept if c["method"] == m and c["hand"] == h]
+            if cs:
+                per_hand[m][h] = {k: float(np.mean([c[k] for c in cs if k in c])) for k in KEYS if any(k in c for c in cs)}
+        cs = [c for c in kept if c["method"] == m]
+        if cs:
+            overall[m] = {k: float(np.mean([c[k] for c in cs if k in c])) for k in KEYS if any(k in c for c in cs)}
+    return {"per_hand": per_hand, "overall": overall, "excluded_diverged": [list(d) for d in diverged],
+            "n_cells": len(kept)}

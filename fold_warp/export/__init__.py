@@ -1,0 +1,1 @@
+"""Exports: rollouts to USD."""
