@@ -235,7 +235,8 @@ def cmd_train(args):
             if st == "encoder" or results[st].get("epochs", 0) >= (args.epochs or 0):
                 continue
         cfg = TrainConfig(hand=args.hand, task=args.task, root=args.root, run_dir=run_dir, preset=args.preset,
-                          device=args.device, seed=args.seed, epochs=args.epochs, overrides=overrides)
+                          device=args.device, seed=args.seed, epochs=args.epochs, overrides=overrides,
+                          distributed=args.distributed and st != "encoder")
         results[st] = train(st, cfg, resume=bool(resume) and st != "encoder", progress=not args.json)
     out = results if args.stage == "pipeline" else results[args.stage]
     print(json.dumps(out, indent=2, default=float))
@@ -282,6 +283,14 @@ def cmd_profile_train(args):
         for k, v in {**res["ms_per_control_step"], **res["field_stages_ms"]}.items():
             print(f"  {k:>22}: {v:9.3f}")
         print(f"  {'total':>22}: {res['total_ms']:9.3f}  ({res['env_steps_per_s']:,.0f} env steps/s)")
+
+
+def cmd_sweep(args):
+    from fold_warp.rl.sweep import sweep
+
+    gpus = args.gpus.split(",") if args.gpus else None
+    res = sweep(args.grid, args.root, args.device, args.parallel, gpus, not args.no_eval)
+    print(json.dumps(res, indent=2))
 
 
 def _add_demo_args(p):
@@ -464,6 +473,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--device", default=None)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--json", action="store_true", help="no progress bar; print the summary as JSON")
+    tr.add_argument("--distributed", action="store_true",
+                    help="under torchrun: one process per GPU (gloo on CPU), gradients all-reduced")
     tr.add_argument("overrides", nargs="*", help="key=value preset overrides, e.g. ppo.lr=1e-4 ppo.num_envs=64")
     tr.set_defaults(func=cmd_train)
 
@@ -483,6 +494,15 @@ def build_parser() -> argparse.ArgumentParser:
     ux.add_argument("--frames", default=None, help="a:b control steps")
     ux.add_argument("--out", required=True, help="rollout.usda or .usd")
     ux.set_defaults(func=cmd_export_usd)
+
+    sw = sub.add_parser("sweep", help="a hand x task x method grid of runs, resumable, then the report")
+    sw.add_argument("--grid", required=True, help="configs/sweeps/<name>.yaml")
+    sw.add_argument("--root", required=True, help="demo root")
+    sw.add_argument("--device", default=None)
+    sw.add_argument("--parallel", type=int, default=1, help="cells at a time, one GPU each")
+    sw.add_argument("--gpus", default=None, help="GPU ids for --parallel (default 0..K-1)")
+    sw.add_argument("--no-eval", action="store_true")
+    sw.set_defaults(func=cmd_sweep)
 
     pr = sub.add_parser("profile", help="per-stage timings").add_subparsers(dest="sub", required=True)
     pf = pr.add_parser("field", help="force-field pipeline per control step")

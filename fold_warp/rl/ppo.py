@@ -48,7 +48,14 @@ class RunningNorm(nn.Module):
     def update(self, x):
         if self.frozen:
             return
-        b_mean, b_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+        from fold_warp.rl import distributed as D
+
+        if D.enabled():  # the global batch's moments over every rank's worlds (two passes: exact)
+            n = D.all_reduce_sum(torch.tensor(float(x.shape[0]), device=x.device)).item()
+            b_mean = D.all_reduce_sum(x.sum(0)) / n
+            b_var = D.all_reduce_sum(((x - b_mean) ** 2).sum(0)) / n
+        else:
+            b_mean, b_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
         delta = b_mean - self.mean
         tot = self.count + n
         self.mean += delta * n / tot
@@ -138,7 +145,15 @@ class PPO:
         act = buf.act[:H].reshape(H * n, -1)
         logp_old, val_old = buf.logp[:H].reshape(-1), buf.val[:H].reshape(-1)
         ret, adv = buf.ret[:H].reshape(-1), buf.adv[:H].reshape(-1)
-        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        from fold_warp.rl import distributed as D
+
+        if D.enabled():  # global advantage statistics (two passes)
+            cnt = D.all_reduce_sum(torch.tensor(float(adv.numel()), device=adv.device))
+            mean = D.all_reduce_sum(adv.sum()) / cnt
+            std = torch.sqrt(D.all_reduce_sum(((adv - mean) ** 2).sum()) / (cnt - 1))
+            adv = (adv - mean) / (std + 1e-8)
+        else:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         total = H * n
         mb = min(c.minibatch, total)
         stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_frac": 0.0}
@@ -160,6 +175,7 @@ class PPO:
                 loss = pol + c.value_coef * vl - c.entropy * ent
                 self.opt.zero_grad(set_to_none=True)
                 loss.backward()
+                D.average_gradients(self.params)
                 nn.utils.clip_grad_norm_(self.params, c.grad_norm)
                 self.opt.step()
                 with torch.no_grad():

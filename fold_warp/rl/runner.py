@@ -46,6 +46,7 @@ class TrainConfig:
     imitator_run: str | None = None  # residual: the stage-1 run folder (default: <run_dir>/../imitator)
     encoder_run: str | None = None  # residual: the encoder run folder (default: <run_dir>/../encoder)
     overrides: dict = field(default_factory=dict)
+    distributed: bool = False  # torchrun: one process per GPU (gloo on CPU), see fold_warp.rl.distributed
 
 
 def load_preset(name: str) -> dict:
@@ -129,18 +130,25 @@ def _setup(config: TrainConfig, stage: str):
 
 
 def _make_env(stage, scene, clip, ref, ppo_cfg, preset, config):
+    from fold_warp.rl import distributed as D
     from fold_warp.sim.env import EnvConfig, FoldEnv
     from fold_warp.sim.voc import VOCCurriculum
+
+    K, r = D.world_size(), D.rank()
+    if ppo_cfg.num_envs % K:
+        raise TrainError(f"num_envs {ppo_cfg.num_envs} must divide among {K} processes")
+    local = ppo_cfg.num_envs // K
 
     mode = {"imitator": "imitator", "baseline": "baseline"}.get(stage, "residual")
     chord = bool(preset.get("append_field_latent", False)) and stage == "baseline"
     env_cfg = EnvConfig(mode=mode, rewards="dexmachina" if stage == "baseline" else "fold", random_start=True,
                         field=stage in ("residual", "residual-novoc", "residual-nofield", "baseline"),
-                        seed=config.seed, latent_in_obs=True if chord else None)
+                        seed=config.seed, latent_in_obs=True if chord else None, world_offset=r * local,
+                        global_nworld=ppo_cfg.num_envs)
     voc = VOCCurriculum(clip.demo.T, enabled=stage in ("residual", "residual-nofield", "baseline"))
     if "forced_zero_epoch" in preset:
         voc.forced_zero = int(preset["forced_zero_epoch"])
-    return FoldEnv(scene, clip, ref, ppo_cfg.num_envs, config.device, env_cfg, voc)
+    return FoldEnv(scene, clip, ref, local, config.device, env_cfg, voc)
 
 
 def _budget(stage, preset, clip, config):
@@ -159,6 +167,10 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
 
     if stage not in STAGES:
         raise TrainError(f"stage {stage!r}: expected one of {STAGES}")
+    from fold_warp.rl import distributed as D
+
+    if config.distributed:
+        config.device = D.init(config.device)
     run = Path(config.run_dir)
     ckdir = run / "checkpoints"
     latest = ckdir / "latest.pt"
@@ -166,10 +178,12 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
         raise TrainError(f"--resume: no checkpoint at {latest}")
     if not resume and latest.exists():
         raise TrainError(f"{run} already holds a run; pass --resume to continue it or choose another --run-dir")
+    D.barrier()  # every rank has checked for an existing run before rank 0 writes one
     ckdir.mkdir(parents=True, exist_ok=True)
     preset = _apply_overrides(load_preset(config.preset), config.overrides)
     cfg_dump = {"stage": stage, "train": asdict(config), "preset": preset}
-    (run / "config.yaml").write_text(yaml.safe_dump(cfg_dump, sort_keys=False))
+    if D.is_main():
+        (run / "config.yaml").write_text(yaml.safe_dump(cfg_dump, sort_keys=False))
     torch.manual_seed(config.seed)
     np.random.seed(config.seed)
     random.seed(config.seed)
@@ -258,6 +272,10 @@ def _train_ppo(stage, config, preset, run, resume, progress):
             from fold_warp.field.encoder import field_latent_fn
 
             env.latent_fn = field_latent_fn(load_encoder(enc / "encoder.pt", dev))
+    if D_enabled():  # each rank holds its share of the global minibatch
+        from fold_warp.rl import distributed as D
+
+        ppo_cfg.minibatch = max(ppo_cfg.minibatch // D.world_size(), 1)
     algo = PPO(policy, ppo_cfg)
     gen = torch.Generator(device=dev).manual_seed(config.seed + 1)
     bc_steps = int(preset.get("bc_warmstart_steps", 0))
@@ -272,11 +290,17 @@ def _train_ppo(stage, config, preset, run, resume, progress):
                              f"actions) does not match this {stage} run ({obs_dim}, {act_dim})")
         policy.load_state_dict(ck["policy"])
         algo.opt.load_state_dict(ck["optimizer"])
-        env.load_state_dict(ck["env"])
+        if ck.get("world_size", 1) != D_world():
+            raise TrainError(f"{latest}: saved by {ck.get('world_size', 1)} processes, resumed with {D_world()}")
+        env.load_state_dict(torch.load(run / "checkpoints" / f"env_rank{D_rank()}.pt", map_location=dev,
+                                       weights_only=False) if D_world() > 1 else ck["env"])
         gen.set_state(ck["gen"])
         _set_rng_state(ck["rng"])
         epoch0, best, e_zero = ck["epoch"], ck["best"], ck["e_zero"]
         obs = env.observations()
+    from fold_warp.rl import distributed as D
+
+    off = D.rank() * env.nworld
     budget = _budget(stage, preset, clip, config)
     every = int(preset.get("checkpoint_every", 100))
     log = Logger(run)
@@ -297,7 +321,8 @@ def _train_ppo(stage, config, preset, run, resume, progress):
             policy.update_norm(obs)
             with torch.no_grad():
                 d = policy.dist(obs)
-                a = d.mean + d.stddev * torch.randn(d.mean.shape, generator=gen, device=dev)
+                noise = torch.randn((ppo_cfg.num_envs, act_dim), generator=gen, device=dev)[off:off + env.nworld]
+                a = d.mean + d.stddev * noise
                 logp = d.log_prob(a).sum(-1)
                 v = policy.value(obs)
             nobs, r, done, info = env.step(a)
@@ -329,31 +354,60 @@ def _train_ppo(stage, config, preset, run, resume, progress):
         if env.field is not None:
             o = env.field
             scalars["field/active_anchors"] = float(torch.as_tensor(o.mask.numpy()).float().sum(1).mean())
-        log.log(epoch, scalars)
+        if D.is_main():
+            log.log(epoch, scalars)
         if bar is not None:
             bar.set_postfix(sps=f"{sps:,.0f}", reward=f"{mean_r:.3f}", voc_kp=f"{env.voc.kp_hi:.2f}")
         done_epoch = epoch + 1
         after_zero = e_zero is not None and done_epoch > e_zero
         if after_zero and np.isfinite(mean_r) and mean_r > best["reward"] and stage != "imitator":
             best = {"reward": mean_r, "epoch": done_epoch}
-            _save_policy(policy, obs_dim, act_dim, ppo_cfg, run / "checkpoints" / "best.pt", stage)
+            if D.is_main():
+                _save_policy(policy, obs_dim, act_dim, ppo_cfg, run / "checkpoints" / "best.pt", stage)
         if done_epoch % every == 0 or done_epoch == budget:
             ck = {"stage": stage, "epoch": done_epoch, "obs_dim": obs_dim, "act_dim": act_dim,
                   "policy": policy.state_dict(), "optimizer": algo.opt.state_dict(), "env": env.state_dict(),
-                  "gen": gen.get_state(), "rng": _rng_state(), "best": best, "e_zero": e_zero, "event": event}
-            _atomic_save(ck, latest)
-            _atomic_save(ck, run / "checkpoints" / f"epoch_{done_epoch:06d}.pt")
+                  "gen": gen.get_state(), "rng": _rng_state(), "best": best, "e_zero": e_zero, "event": event,
+                  "world_size": D.world_size()}
+            if D.world_size() > 1:  # every rank's own worlds
+                _atomic_save(ck["env"], run / "checkpoints" / f"env_rank{D.rank()}.pt")
+            D.barrier()
+            if D.is_main():
+                _atomic_save(ck, latest)
+                _atomic_save(ck, run / "checkpoints" / f"epoch_{done_epoch:06d}.pt")
         if e_zero is not None and done_epoch >= e_zero + int(preset.get("after_zero_epochs", 1500)):
             break
-    _save_policy(policy, obs_dim, act_dim, ppo_cfg, run / "checkpoints" / "policy.pt", stage)
+    if D.is_main():
+        _save_policy(policy, obs_dim, act_dim, ppo_cfg, run / "checkpoints" / "policy.pt", stage)
     log.close()
     summary = {"stage": stage, "hand": config.hand, "task": clip.task.name, "epochs": done_epoch,
-               "env_steps": int(env.nworld * ppo_cfg.horizon * done_epoch),
+               "env_steps": int(env.nworld * D.world_size() * ppo_cfg.horizon * done_epoch),
                "wall_s": time.time() - t_start, "final_mean_reward": mean_r,
                "selected_checkpoint": str(run / "checkpoints" / ("best.pt" if best["epoch"] else "policy.pt")),
                "best": best, "voc_zero_epoch": e_zero, "voc_history": env.voc.history}
-    (run / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    summary["processes"] = D.world_size()
+    if D.is_main():
+        (run / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    D.barrier()
     return summary
+
+
+def D_enabled():
+    from fold_warp.rl import distributed as D
+
+    return D.enabled()
+
+
+def D_world():
+    from fold_warp.rl import distributed as D
+
+    return D.world_size()
+
+
+def D_rank():
+    from fold_warp.rl import distributed as D
+
+    return D.rank()
 
 
 def _bc_warmstart(env, policy, steps: int, ppo_cfg):
@@ -374,6 +428,9 @@ def _bc_warmstart(env, policy, steps: int, ppo_cfg):
         loss = ((policy.mean_action(X[i]) - Y[i]) ** 2).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        from fold_warp.rl import distributed as D
+
+        D.average_gradients(policy.actor.parameters())
         opt.step()
     env.reset()
     return env.observations()

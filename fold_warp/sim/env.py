@@ -45,6 +45,8 @@ class EnvConfig:
     latent_in_obs: bool | None = None  # append the 128-d field latent (None: residual mode only;
     # True in another mode = the CHORD-style integration: the latent appended to that method's input)
     seed: int = 0
+    world_offset: int = 0  # distributed: this process simulates worlds [offset, offset + nworld) of
+    global_nworld: int | None = None  # a global batch; random draws are made for all and sliced
     field_config: dict = dc_field(default_factory=dict)
 
     def to_dict(self):
@@ -215,11 +217,16 @@ class FoldEnv:
         import torch
 
         g = self.voc.gains
-        n = len(idx)
-        u = torch.rand(n, generator=self.gen, device=self.tdev)
+        u = self._global_draw(lambda n: torch.rand(n, generator=self.gen, device=self.tdev))[idx]
         self.kp_gain[idx] = g["kp"][0] + (g["kp"][1] - g["kp"][0]) * u
         self.kv_gain[idx] = g["kv"][0] + (g["kv"][1] - g["kv"][0]) * u
         self.force_range[idx] = g["force_range"]
+
+    def _global_draw(self, draw):
+        """A random draw for every world of the global batch, this process's slice (all worlds)."""
+        g = self.config.global_nworld or self.nworld
+        o = self.config.world_offset
+        return draw(g)[o:o + self.nworld]
 
     def reset(self, mask=None):
         """Reset the selected worlds (torch bool (W,), None = all) to their start frame, on device."""
@@ -235,7 +242,8 @@ class FoldEnv:
             return
         if self.config.random_start:
             hi = max(1, self.T - self.config.min_episode)
-            t0 = torch.randint(0, hi, (len(idx),), generator=self.gen, device=self.tdev).to(torch.int32)
+            t0 = self._global_draw(lambda n: torch.randint(0, hi, (n,), generator=self.gen, device=self.tdev))
+            t0 = t0[idx].to(torch.int32)
         else:
             t0 = torch.zeros(len(idx), dtype=torch.int32, device=self.tdev)
         self.t[idx] = t0

@@ -1,0 +1,76 @@
+"""torch.distributed glue for multi-GPU (or multi-process CPU, `gloo`) training.
+
+Launched with ``torchrun --nproc-per-node K fold-warp train ... --distributed``: one process per
+GPU, each with its own worlds on its own device (``cuda:LOCAL_RANK``; the CPU with gloo), gradients
+and observation-normaliser statistics all-reduced, advantages normalised with global statistics,
+exploration noise and random starts drawn for the global batch and sliced per rank (so K processes
+reproduce one process over the same worlds), checkpoints and logs from rank 0.
+"""
+
+from __future__ import annotations
+
+import os
+
+import torch
+import torch.distributed as dist
+
+
+def enabled() -> bool:
+    return dist.is_available() and dist.is_initialized()
+
+
+def rank() -> int:
+    return dist.get_rank() if enabled() else 0
+
+
+def world_size() -> int:
+    return dist.get_world_size() if enabled() else 1
+
+
+def is_main() -> bool:
+    return rank() == 0
+
+
+def init(device: str | None = None) -> str:
+    """Join the process group torchrun set up; returns this rank's device ('cuda:N' or 'cpu')."""
+    if enabled():
+        return _device(device)
+    if "RANK" not in os.environ or "WORLD_SIZE" not in os.environ:
+        from fold_warp.rl.runner import TrainError
+
+        raise TrainError("--distributed needs torchrun (RANK/WORLD_SIZE unset): torchrun --nproc-per-node K fold-warp train ...")
+    dev = _device(device)
+    dist.init_process_group("nccl" if dev.startswith("cuda") else "gloo")
+    return dev
+
+
+def _device(device):
+    local = int(os.environ.get("LOCAL_RANK", 0))
+    want = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    return f"cuda:{local}" if want.startswith("cuda") else "cpu"
+
+
+def all_reduce_sum(t: torch.Tensor) -> torch.Tensor:
+    if enabled():
+        dist.all_reduce(t, op=dist.ReduceOp.SUM)
+    return t
+
+
+def average_gradients(params) -> None:
+    if not enabled():
+        return
+    n = world_size()
+    for p in params:
+        if p.grad is not None:
+            dist.all_reduce(p.grad, op=dist.ReduceOp.SUM)
+            p.grad /= n
+
+
+def barrier() -> None:
+    if enabled():
+        dist.barrier()
+
+
+def shutdown() -> None:
+    if enabled():
+        dist.destroy_process_group()

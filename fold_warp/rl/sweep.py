@@ -1,0 +1,111 @@
+"""A hand x task x method grid of training runs, resumable, then evaluation and the report.
+
+Cells run sequentially in this process, or with ``parallel=K`` as K subprocesses at a time, each on
+its own GPU (CUDA_VISIBLE_DEVICES round-robin over `gpus`). Finished stages (summary.json) are
+skipped; interrupted ones resume from their latest checkpoint. Layout:
+``<run_root>/<hand>/<task>/{imitator,encoder,residual,baseline,...}``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from fold_warp.rl.runner import STAGES, TrainConfig, TrainError, train
+
+METHOD_STAGES = {"fold": ["imitator", "encoder", "residual"], "dexmachina": ["baseline"],
+                 "residual-novoc": ["imitator", "residual-novoc"], "residual-nofield": ["imitator", "residual-nofield"]}
+
+
+def load_grid(path) -> dict:
+    import yaml
+
+    p = Path(path)
+    if not p.exists():
+        raise TrainError(f"sweep grid not found: {p}")
+    g = yaml.safe_load(p.read_text()) or {}
+    for k in ("hands", "tasks", "methods"):
+        if not g.get(k):
+            raise TrainError(f"{p}: needs a non-empty list `{k}`")
+    bad = [m for m in g["methods"] if m not in METHOD_STAGES]
+    if bad:
+        raise TrainError(f"{p}: unknown methods {bad}; expected {sorted(METHOD_STAGES)}")
+    return g
+
+
+def cell_stages(methods) -> list:
+    out = []
+    for m in methods:
+        for st in METHOD_STAGES[m]:
+            if st not in out:
+                out.append(st)
+    return out
+
+
+def run_cell(hand, task, stages, grid, root, device, seed=0) -> dict:
+    base = Path(grid.get("run_root", "runs/sweep")) / hand / task
+    res = {}
+    for st in stages:
+        run = base / st
+        if (run / "summary.json").exists():
+            res[st] = "done"
+            continue
+        resume = (run / "checkpoints" / "latest.pt").exists()
+        if (run / "config.yaml").exists() and not resume and st != "encoder":
+            import shutil
+
+            shutil.rmtree(run)  # started but never checkpointed: start again
+        if st == "encoder" and run.exists():
+            import shutil
+
+            shutil.rmtree(run)
+        cfg = TrainConfig(hand=hand, task=task, root=str(root), run_dir=str(run), preset=grid.get("preset", "quickstart"),
+                          device=device, seed=seed, epochs=grid.get("epochs"), overrides=dict(grid.get("overrides", {})))
+        train(st, cfg, resume=resume, progress=False)
+        res[st] = "trained"
+    return res
+
+
+def sweep(grid_path, root, device=None, parallel: int = 1, gpus=None, evaluate: bool = True, report_dir=None) -> dict:
+    grid = load_grid(grid_path)
+    stages = cell_stages(grid["methods"])
+    assert all(s in STAGES for s in stages)
+    cells = [(h, t) for h in grid["hands"] for t in grid["tasks"]]
+    status = {}
+    if parallel <= 1:
+        for h, t in cells:
+            status[f"{h}/{t}"] = run_cell(h, t, stages, grid, root, device)
+    else:
+        gpus = gpus or [str(i) for i in range(parallel)]
+        procs = []
+        for i, (h, t) in enumerate(cells):
+            env = dict(os.environ, CUDA_VISIBLE_DEVICES=gpus[i % len(gpus)])
+            code = ("import sys, json; from fold_warp.rl.sweep import load_grid, run_cell, cell_stages; "
+                    f"g = load_grid({str(grid_path)!r}); "
+                    f"print(json.dumps(run_cell({h!r}, {t!r}, cell_stages(g['methods']), g, {str(root)!r}, "
+                    f"{device!r})))")
+            procs.append(((h, t), subprocess.Popen([sys.executable, "-c", code], env=env)))
+            if len(procs) >= parallel:
+                (hh, tt), p = procs.pop(0)
+                status[f"{hh}/{tt}"] = "ok" if p.wait() == 0 else f"failed ({p.returncode})"
+        for (hh, tt), p in procs:
+            status[f"{hh}/{tt}"] = "ok" if p.wait() == 0 else f"failed ({p.returncode})"
+    out = {"cells": status}
+    if evaluate:
+        from fold_warp.eval.evaluate import evaluate as run_eval
+        from fold_warp.eval.report import report
+
+        runs = []
+        base = Path(grid.get("run_root", "runs/sweep"))
+        for h, t in cells:
+            for m in grid["methods"]:
+                run = base / h / t / METHOD_STAGES[m][-1]
+                if (run / "summary.json").exists():
+                    if not (run / "eval.json").exists():
+                        run_eval(run, 1, device)
+                    runs.append(run)
+        if runs:
+            out["report"] = report(runs, report_dir or base / "report")["report"]
+    return out
