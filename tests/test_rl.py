@@ -195,3 +195,26 @@ def test_pipeline_cli(synth_root, tmp_path, capsys):
     lines = (tmp_path / "p" / "residual" / "scalars.jsonl").read_text().splitlines()
     last = json.loads(lines[-1])
     assert {"reward/task", "reward/contact", "loss/policy_loss", "voc/kp_upper", "field/active_anchors"} <= set(last)
+
+
+def test_evaluation_records_every_frame_and_prescribed_object_tracks(tiny_train):
+    """Regression: on the CPU, `.cpu()` of a simulator-state view is the view itself; the evaluation
+    once recorded the final state for every frame. In imitator mode the object is prescribed, so the
+    zero-assistance metrics must be perfect, and the recorded trajectory must move."""
+    import numpy as np
+
+    from fold_warp.eval.evaluate import evaluate
+    from fold_warp.export.usd import export_run
+    from fold_warp.rl import train
+
+    base, kw, TrainConfig = tiny_train
+    cfg = TrainConfig(run_dir=str(base / "evalrun"), epochs=1, **kw)
+    train("imitator", cfg, progress=False)
+    res = evaluate(base / "evalrun", episodes=1, device="cpu")
+    agg = res["aggregate"]
+    assert agg["sr"] == 1.0 and agg["pos_cm"] < 0.1 and agg["rot_deg"] < 0.5 and not agg["diverged"]
+    z = np.load(base / "evalrun" / "eval_frames.npz")
+    assert np.ptp(z["pos"][0], axis=0).max() > 0.05  # the object really moves over the clip
+    np.testing.assert_allclose(z["pos"][0], z["ref_pos"], atol=1e-3)
+    out = export_run(base / "evalrun", base / "r.usda", worlds=(0,), frames=(0, 10))
+    assert out.exists() and out.stat().st_size > 1000

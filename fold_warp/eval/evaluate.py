@@ -46,7 +46,7 @@ def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field
     chord = bool(cfg["preset"].get("append_field_latent", False)) and stage == "baseline"
     env = FoldEnv(scene, clip, ref, episodes, tc.device,
                   EnvConfig(mode=mode, random_start=False, early_termination=False, field=mode != "imitator",
-                            terminate_on_overflow=False,
+                            terminate_on_overflow=False, auto_reset=False,
                             latent_in_obs=True if chord else None, seed=tc.seed),
                   VOCCurriculum(clip.demo.T, enabled=False))
     policy, ppath = load_run_policy(run, env.tdev)

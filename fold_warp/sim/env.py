@@ -40,6 +40,7 @@ class EnvConfig:
     term_rot: float = 0.6981  # rad (40 deg)
     field: bool = True
     terminate_on_overflow: bool = True  # evaluation keeps going (the overflow is still counted)
+    auto_reset: bool = True  # evaluation records the last frame as it is, not after a reset
     nconmax: int = 128  # contacts per world (two hands grasping: 30-90)
     hands_away: bool = False  # diagnostics: hold the hands at their home pose (VOC-only tracking)
     latent_in_obs: bool | None = None  # append the 128-d field latent (None: residual mode only;
@@ -371,7 +372,7 @@ class FoldEnv:
         info["episode_terms"] = {k: v.clone() for k, v in self.ep_terms.items()}
         self.steps += 1
         t0 = self._mark("rewards_obs", t0)
-        if done.any():
+        if done.any() and self.config.auto_reset:
             self.reset(done)
             obs = self.observations()
         self._mark("resets", t0)
