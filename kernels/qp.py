@@ -180,6 +180,17 @@ def max_step(v: vec5d, dv: vec5d, alpha: wp.float64) -> wp.float64:
 
 
 @wp.func
+def corrector_dz(s: vec5d, z: vec5d, ds_aff: vec5d, ds: vec5d, sigma_mu: wp.float64) -> vec5d:
+    """Dual step of the corrector: Z ds + S dz = -(s z + ds_aff dz_aff - sigma mu)."""
+    dz = vec5d()
+    for j in range(5):
+        dz_aff = -z[j] - z[j] * ds_aff[j] / s[j]
+        rc = s[j] * z[j] + ds_aff[j] * dz_aff - sigma_mu
+        dz[j] = (-rc - z[j] * ds[j]) / s[j]
+    return dz
+
+
+@wp.func
 def woodbury_solve(w: int, nact: int, P: wp.array2d(dtype=wp.vec3d), BS: wp.array2d(dtype=wp.mat33d),
                    S: wp.array2d(dtype=vec5d), Z: wp.array2d(dtype=vec5d), RHS: wp.array2d(dtype=wp.vec3d),
                    U: wp.array2d(dtype=wp.vec3d), OUT: wp.array2d(dtype=wp.vec3d), L: mat66d, lam: wp.float64,
@@ -374,13 +385,8 @@ def _allocate_ipm(
             s = S[i, w]
             zz = Z[i, w]
             rp = a_mul(X[i, w], mu) + s - b
-            dsa = -rp - a_mul(DXA[i, w], mu)
             ds = -rp - a_mul(DX[i, w], mu)
-            dz = vec5d()
-            for j in range(5):
-                dzaj = -zz[j] - zz[j] * dsa[j] / s[j]
-                rc = s[j] * zz[j] + dsa[j] * dzaj - sigma * mu_c
-                dz[j] = (-rc - zz[j] * ds[j]) / s[j]
+            dz = corrector_dz(s, zz, -rp - a_mul(DXA[i, w], mu), ds, sigma * mu_c)
             alpha = max_step(s, ds, alpha)
             alpha = max_step(zz, dz, alpha)
         alpha = wp.min(one, wp.float64(0.99) * alpha)
@@ -390,13 +396,8 @@ def _allocate_ipm(
             s = S[i, w]
             zz = Z[i, w]
             rp = a_mul(X[i, w], mu) + s - b
-            dsa = -rp - a_mul(DXA[i, w], mu)
             ds = -rp - a_mul(DX[i, w], mu)
-            dz = vec5d()
-            for j in range(5):
-                dzaj = -zz[j] - zz[j] * dsa[j] / s[j]
-                rc = s[j] * zz[j] + dsa[j] * dzaj - sigma * mu_c
-                dz[j] = (-rc - zz[j] * ds[j]) / s[j]
+            dz = corrector_dz(s, zz, -rp - a_mul(DXA[i, w], mu), ds, sigma * mu_c)
             X[i, w] = X[i, w] + alpha * DX[i, w]
             S[i, w] = s + alpha * ds
             Z[i, w] = zz + alpha * dz
