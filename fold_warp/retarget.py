@@ -325,18 +325,15 @@ def retarget(scene, clip: Clip, config: RetargetConfig = RetargetConfig(), progr
     hand_of_geom = {g: s for s in SIDES for g in kin[s].geoms}
     qpos_all = np.zeros((N, m.nq))
     repaired = 0
-    # the wrist correction of one step is the starting point (and the prior) of the next, decaying
-    # back to the human wrist when no longer needed, so repaired wrists move smoothly
+    # the wrist correction of one step is the starting point of the next, decaying back to the
+    # human wrist when no longer needed, so repaired wrists move smoothly
     delta = {s: np.zeros(6) for s in SIDES}
     for t in range(N):
         place(t, qpos)
-        prior = {}
         for side in SIDES:
-            prior[side] = wrist[side][t] + 0.9 * delta[side]
-            qpos[kin[side].wrist_q] = prior[side]
+            qpos[kin[side].wrist_q] = wrist[side][t] + 0.9 * delta[side]
             kin[side].set_fingers(qpos, fingers[side][t])
-        _, did = _repair(m, d, qpos, kin, targets, t, hand_of_geom, obj_geoms, prior, config,
-                         scene.obj_bodies["bottom"])
+        _, did = _repair(m, d, qpos, kin, hand_of_geom, obj_geoms, config, scene.obj_bodies["bottom"])
         repaired += did
         for side in SIDES:
             delta[side] = qpos[kin[side].wrist_q] - wrist[side][t]
@@ -351,9 +348,7 @@ def retarget(scene, clip: Clip, config: RetargetConfig = RetargetConfig(), progr
         depth = _depth(m, d, qpos_all[t], hand_of_geom, obj_geoms, 0.0)[0]
         if depth > config.penetration_tol:
             q = qpos_all[t].copy()
-            prior = {s: q[kin[s].wrist_q].copy() for s in SIDES}
-            d2, _ = _repair(m, d, q, kin, targets, t, hand_of_geom, obj_geoms, prior, config,
-                            scene.obj_bodies["bottom"])
+            d2, _ = _repair(m, d, q, kin, hand_of_geom, obj_geoms, config, scene.obj_bodies["bottom"])
             if d2 < depth:
                 qpos_all[t], depth = q, d2
         pen_max = max(pen_max, depth)
@@ -426,8 +421,8 @@ def _depth(m, d, qpos, hand_of_geom, obj_geoms, tol):
     return (max(-p[2] for p in pens) if pens else 0.0), pens
 
 
-def _repair(m, d, qpos, kin, targets, t, hand_of_geom, obj_geoms, prior, config, obj_body: int = 0):
-    """Push hand geoms out of the object/table at step t; returns (remaining depth m, repaired?).
+def _repair(m, d, qpos, kin, hand_of_geom, obj_geoms, config, obj_body: int = 0):
+    """Push hand geoms out of the object/table (qpos in place); returns (remaining depth m, repaired?).
 
     Per iteration, for every penetrating hand geom: a finger geom opens the joints of its own
     chain towards straight (bisection on the blend, smallest opening that clears it); a palm

@@ -136,7 +136,7 @@ def _make_grasp(obj, side, part, n_in, f, c, alpha, table_y, sweep=None, gap=0.0
     for i, name in enumerate(hh.FINGER_ORDER):
         smin = -0.25 if name == "thumb" else -0.1
         grid = np.linspace(smin, smax, 61)
-        idx = np.isin(link_all := hh.bone_samples(open_kp)[2], _finger_links(name))
+        idx = np.isin(link, _finger_links(name))
 
         def clearance(s, pos=None, table=True):
             s = np.atleast_1d(s)
@@ -164,7 +164,6 @@ def _make_grasp(obj, side, part, n_in, f, c, alpha, table_y, sweep=None, gap=0.0
                 mid = 0.5 * (lo + hi)
                 lo, hi = (mid, hi) if clearance(mid, pos)[0] > 0 else (lo, mid)
             flex[i] = lo
-        del link_all
     # the last finger loop may have moved the hand back: earlier fingers only lose contact, never
     # penetrate, so re-close them once at the final position
     approach = -n_in * 0.09 - f * 0.04
@@ -362,7 +361,6 @@ def contact_links(obj, seq_arrays: dict, side: str) -> np.ndarray:
         best = flat[np.arange(T), k]
         touch = best < CONTACT_TOL
         s_idx, part = sel[k // 2], k % 2
-        q = pts[np.arange(T), s_idx]
         # surface point: move the sample towards the surface along the sdf gradient
         loc = np.where(part[:, None] == PART_TOP, local_t[np.arange(T), s_idx], local_b[np.arange(T), s_idx])
         surf = np.empty_like(loc)
@@ -374,7 +372,6 @@ def contact_links(obj, seq_arrays: dict, side: str) -> np.ndarray:
         world = np.einsum("tij,tj->ti", Rp, surf) + p
         out[touch, lid, :3] = world[touch]
         out[touch, lid, 3] = part[touch]
-        del q
     return out
 
 

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fold_warp.eval.metrics import add_auc, sample_part_points, trajectory_metrics
+from fold_warp.eval.metrics import add_auc, frame_errors, sample_part_points, trajectory_metrics
+from fold_warp.geometry import quat_to_mat
 
 
 def _run_config(run: Path) -> dict:
@@ -76,15 +77,13 @@ def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field
         if record_field and env.field is not None:
             rec["anchors"].append(wp.to_torch(env.field.world_pos).cpu().numpy().copy())
             f = wp.to_torch(env.field.forces).cpu().numpy().copy()
-            R = _quat_mat(quat.cpu().numpy())
+            R = quat_to_mat(quat.cpu().numpy())
             rec["forces"].append(np.einsum("wij,wnj->wni", R, f))  # object frame -> world
             rec["mask"].append(wp.to_torch(env.field.mask).cpu().numpy().astype(bool))
     arr = {k: np.stack(v, 1) for k, v in rec.items() if v}  # (W, T-1, ...)
     ref_idx = np.arange(1, T)  # post-action samples against the reference at the same step
     parts = sample_part_points(scene.obj, 300, 0)
     rollouts, frames = [], {"pos_err_m": [], "rot_err_deg": [], "joint_err_deg": []}
-    from fold_warp.eval.metrics import frame_errors
-
     for w in range(episodes):
         m = trajectory_metrics(arr["pos"][w], arr["quat"][w], arr["alpha"][w], clip.object_pos[ref_idx],
                                clip.object_quat[ref_idx], clip.articulation[ref_idx])
@@ -109,9 +108,3 @@ def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field
                         ref_pos=clip.object_pos[ref_idx], ref_quat=clip.object_quat[ref_idx],
                         ref_alpha=clip.articulation[ref_idx], rate_hz=clip.rate_hz, **arr)
     return out
-
-
-def _quat_mat(q):
-    from fold_warp.geometry import quat_to_mat
-
-    return quat_to_mat(q)

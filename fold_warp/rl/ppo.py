@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from fold_warp.rl import distributed as D
+
 
 @dataclass
 class PPOConfig:
@@ -48,8 +50,6 @@ class RunningNorm(nn.Module):
     def update(self, x):
         if self.frozen:
             return
-        from fold_warp.rl import distributed as D
-
         if D.enabled():  # the global batch's moments over every rank's worlds (two passes: exact)
             n = D.all_reduce_sum(torch.tensor(float(x.shape[0]), device=x.device)).item()
             b_mean = D.all_reduce_sum(x.sum(0)) / n
@@ -145,8 +145,6 @@ class PPO:
         act = buf.act[:H].reshape(H * n, -1)
         logp_old, val_old = buf.logp[:H].reshape(-1), buf.val[:H].reshape(-1)
         ret, adv = buf.ret[:H].reshape(-1), buf.adv[:H].reshape(-1)
-        from fold_warp.rl import distributed as D
-
         if D.enabled():  # global advantage statistics (two passes)
             cnt = D.all_reduce_sum(torch.tensor(float(adv.numel()), device=adv.device))
             mean = D.all_reduce_sum(adv.sum()) / cnt

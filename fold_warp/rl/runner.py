@@ -24,6 +24,7 @@ import torch
 
 from fold_warp.errors import FoldError
 from fold_warp.paths import configs_dir
+from fold_warp.rl import distributed as D
 from fold_warp.rl.ppo import PPO, ActorCritic, PPOConfig, Rollout
 
 STAGES = ("imitator", "encoder", "residual", "baseline", "residual-novoc", "residual-nofield")
@@ -130,7 +131,6 @@ def _setup(config: TrainConfig, stage: str):
 
 
 def _make_env(stage, scene, clip, ref, ppo_cfg, preset, config):
-    from fold_warp.rl import distributed as D
     from fold_warp.sim.env import EnvConfig, FoldEnv
     from fold_warp.sim.voc import VOCCurriculum
 
@@ -167,8 +167,6 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
 
     if stage not in STAGES:
         raise TrainError(f"stage {stage!r}: expected one of {STAGES}")
-    from fold_warp.rl import distributed as D
-
     if config.distributed:
         config.device = D.init(config.device)
     run = Path(config.run_dir)
@@ -272,9 +270,7 @@ def _train_ppo(stage, config, preset, run, resume, progress):
             from fold_warp.field.encoder import field_latent_fn
 
             env.latent_fn = field_latent_fn(load_encoder(enc / "encoder.pt", dev))
-    if D_enabled():  # each rank holds its share of the global minibatch
-        from fold_warp.rl import distributed as D
-
+    if D.enabled():  # each rank holds its share of the global minibatch
         ppo_cfg.minibatch = max(ppo_cfg.minibatch // D.world_size(), 1)
     algo = PPO(policy, ppo_cfg)
     gen = torch.Generator(device=dev).manual_seed(config.seed + 1)
@@ -290,16 +286,14 @@ def _train_ppo(stage, config, preset, run, resume, progress):
                              f"actions) does not match this {stage} run ({obs_dim}, {act_dim})")
         policy.load_state_dict(ck["policy"])
         algo.opt.load_state_dict(ck["optimizer"])
-        if ck.get("world_size", 1) != D_world():
-            raise TrainError(f"{latest}: saved by {ck.get('world_size', 1)} processes, resumed with {D_world()}")
-        env.load_state_dict(torch.load(run / "checkpoints" / f"env_rank{D_rank()}.pt", map_location=dev,
-                                       weights_only=False) if D_world() > 1 else ck["env"])
+        if ck.get("world_size", 1) != D.world_size():
+            raise TrainError(f"{latest}: saved by {ck.get('world_size', 1)} processes, resumed with {D.world_size()}")
+        env.load_state_dict(torch.load(run / "checkpoints" / f"env_rank{D.rank()}.pt", map_location=dev,
+                                       weights_only=False) if D.world_size() > 1 else ck["env"])
         gen.set_state(ck["gen"])
         _set_rng_state(ck["rng"])
         epoch0, best, e_zero = ck["epoch"], ck["best"], ck["e_zero"]
         obs = env.observations()
-    from fold_warp.rl import distributed as D
-
     off = D.rank() * env.nworld
     budget = _budget(stage, preset, clip, config)
     every = int(preset.get("checkpoint_every", 100))
@@ -392,24 +386,6 @@ def _train_ppo(stage, config, preset, run, resume, progress):
     return summary
 
 
-def D_enabled():
-    from fold_warp.rl import distributed as D
-
-    return D.enabled()
-
-
-def D_world():
-    from fold_warp.rl import distributed as D
-
-    return D.world_size()
-
-
-def D_rank():
-    from fold_warp.rl import distributed as D
-
-    return D.rank()
-
-
 def _bc_warmstart(env, policy, steps: int, ppo_cfg):
     """Regress the actor's mean onto the reference actions (``FoldEnv.reference_action``) on states
     visited by following them: PPO then starts from a policy that already tracks the reference."""
@@ -428,8 +404,6 @@ def _bc_warmstart(env, policy, steps: int, ppo_cfg):
         loss = ((policy.mean_action(X[i]) - Y[i]) ** 2).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        from fold_warp.rl import distributed as D
-
         D.average_gradients(policy.actor.parameters())
         opt.step()
     env.reset()

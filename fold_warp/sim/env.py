@@ -379,15 +379,17 @@ class FoldEnv:
         return obs, reward, done, info
 
     def _apply_voc(self, tn):
+        import torch
+
         from fold_warp.sim.voc import voc_wrench
 
         pos, quat, lv, av_b, al, alv = self._object_state()
         av = R.quat_apply(quat, av_b)
         c = R.quat_apply(quat, self.obj_com_local.expand_as(pos))
         tc = R.quat_apply(self.r_quat[tn], self.obj_com_local.expand_as(pos))
-        f, tau_b, h = voc_wrench(pos + c, lv + import_torch().cross(av, c, dim=-1), quat, av, al, alv,
+        f, tau_b, h = voc_wrench(pos + c, lv + torch.cross(av, c, dim=-1), quat, av, al, alv,
                                  self.r_pos[tn] + tc,
-                                 self.r_linvel[tn] + import_torch().cross(self.r_angvel[tn], tc, dim=-1),
+                                 self.r_linvel[tn] + torch.cross(self.r_angvel[tn], tc, dim=-1),
                                  self.r_quat[tn], self.r_angvel[tn], self.r_alpha[tn], self.r_alpha_vel[tn],
                                  self.kp_gain, self.kv_gain, self.force_range, self.obj_total_mass, self.obj_inertia,
                                  self.hinge_inertia, 1.0 / 60.0, self._gravity_ff(), body_frame=True)
@@ -398,7 +400,7 @@ class FoldEnv:
         # with the same assistance level
         bias = self.sim.torch_view("qfrc_bias")[:, self.hinge_v] + self.hinge_damping * self.r_alpha_vel[tn]
         assist = self.kp_gain / self.voc_kp0
-        self.views["qfrc_applied"][:, self.hinge_v] = import_torch().clamp(h + assist * bias, -self.force_range,
+        self.views["qfrc_applied"][:, self.hinge_v] = torch.clamp(h + assist * bias, -self.force_range,
                                                                             self.force_range)
 
     def _gravity_ff(self):
@@ -425,6 +427,7 @@ class FoldEnv:
         v[:, self.hinge_v] = self.r_alpha_vel[t0]
 
     def _rewards(self, a):
+        import torch
         import warp as wp
 
         tt = self.t.long().clamp(max=self.T - 1)
@@ -433,9 +436,8 @@ class FoldEnv:
         kp, tips, wpos, wquat = self._hand_state()
         imi = R.imitation_reward(wpos, wquat, kp, self.r_wrist_pos[tt], self.r_wrist_quat[tt], self.r_kp[tt],
                                  self.kp_valid)
-        q = self.views["qpos"]
         ctrl = self.views["ctrl"]
-        fingers = import_torch().cat([ctrl[:, fa] for fa in self.finger_act], 1)
+        fingers = torch.cat([ctrl[:, fa] for fa in self.finger_act], 1)
         bc = R.joint_ref_reward(fingers, self.r_finger_ctrl[tt], self.joint_ranges)
         acc_pos = wp.to_torch(self.cstats["acc_pos"])[:, :self.n_slots]
         acc_w = wp.to_torch(self.cstats["acc_w"])[:, :self.n_slots]
@@ -452,12 +454,11 @@ class FoldEnv:
                                               self.r_wrist_pos[tt], self.r_wrist_pos[tp], wquat, p["wquat"],
                                               self.r_wrist_quat[tt], self.r_wrist_quat[tp])
         else:
-            terms["motion"] = import_torch().ones_like(task)
+            terms["motion"] = torch.ones_like(task)
         self.prev = {"tips": tips.clone(), "wpos": wpos.clone(), "wquat": wquat.clone()}
         info = {"pos_err": d_p, "rot_err_deg": d_r * (180.0 / np.pi),
                 "joint_err_deg": (al - self.r_alpha[tt]).abs() * (180.0 / np.pi), "contact_reward": con,
                 "step": tt}
-        del q
         return terms, info
 
     def _done(self, info):
@@ -581,9 +582,3 @@ class FoldEnv:
                                   joint_ref=(terms["joint_ref"][finished_mask] / n).cpu().numpy(),
                                   length=n.cpu().numpy())
         return self.voc.update(epoch)
-
-
-def import_torch():
-    import torch
-
-    return torch
