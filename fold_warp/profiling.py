@@ -47,15 +47,13 @@ def field_states(scene, clip, ref, nworld: int, seed: int = 0):
 
 
 def make_field(scene, clip, ref, nworld: int, device: str, config=None, seed: int = 0):
-    import mujoco_warp as mjw
-
     from fold_warp.field.force_field import FieldConfig, ForceField
     from fold_warp.sim.batch import BatchSim
 
     steps, q = field_states(scene, clip, ref, nworld, seed)
     sim = BatchSim(scene.model, nworld, device, use_graph=False)
     sim.reset(qpos=q)
-    mjw.kinematics(sim.m, sim.d)
+    sim.kinematics()
     ff = ForceField(scene, sim, clip, config or FieldConfig())
     ff._set_step(steps)
     return ff

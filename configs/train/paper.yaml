@@ -10,6 +10,13 @@ ppo:
   clip: 0.2
   grad_norm: 1.0
   entropy: 0.0
+  lr_schedule: adaptive     # rsl_rl / rl_games (DexMachina): KL-driven learning rate
+  desired_kl: 0.008
+  value_norm: true          # DexMachina (rl_games normalize_value)
+  reward_scale: 0.1         # DexMachina (rl_games reward_shaper scale_value)
+  value_coef: 4.0           # DexMachina (rl_games critic_coef)
+  bootstrap_timeouts: true  # the clip end is a truncation (rsl_rl: + gamma V at time-outs)
+  critic_warmup_epochs: 20  # critic-only epochs first (after the imitator's BC warm start / the residual's zero init)
 epochs:
   imitator: 1000
   encoder: 300
@@ -17,6 +24,8 @@ epochs:
   baseline: null
 after_zero_epochs: 1500
 bc_warmstart_steps: 2000   # behaviour-cloning warm start of the imitator/baseline actor on the reference actions
+bc_warmstart_stages: [imitator]   # the DexMachina baseline is trained as DexMachina trains it (add `baseline` to warm-start it too)
+selection_window: 30   # episodes (run entirely at zero assistance) whose mean return selects best.pt
 checkpoint_every: 100
 residual_scale: 0.1
 append_field_latent: false   # baseline stage + true = the CHORD-style integration (field latent appended to the observation)
@@ -27,3 +36,6 @@ encoder:
   lr: 1.0e-3
   beta_w: 0.1
   beta_d: 0.1
+field:   # the online field AND the encoder's offline dataset (one contact threshold for both)
+  contact_threshold: 0.02
+env: {}   # FoldEnv settings, e.g. imitation_points: keypoints, joint_ref_on: targets

@@ -10,6 +10,13 @@ ppo:
   clip: 0.2
   grad_norm: 1.0
   entropy: 0.0
+  lr_schedule: adaptive
+  desired_kl: 0.008
+  value_norm: true
+  reward_scale: 0.1
+  value_coef: 4.0
+  bootstrap_timeouts: true
+  critic_warmup_epochs: 1
   hidden: [128, 64]
 epochs:
   imitator: 6
@@ -19,6 +26,8 @@ epochs:
 after_zero_epochs: 1500
 forced_zero_epoch: 4
 bc_warmstart_steps: 300   # behaviour-cloning warm start of the imitator/baseline actor on the reference actions
+bc_warmstart_stages: [imitator]   # the DexMachina baseline is trained as DexMachina trains it (add `baseline` to warm-start it too)
+selection_window: 8   # episodes (run entirely at zero assistance) whose mean return selects best.pt
 checkpoint_every: 2
 residual_scale: 0.1
 append_field_latent: false   # baseline stage + true = the CHORD-style integration (field latent appended to the observation)
@@ -29,3 +38,6 @@ encoder:
   lr: 1.0e-3
   beta_w: 0.1
   beta_d: 0.1
+field:   # the online field AND the encoder's offline dataset (one contact threshold for both)
+  contact_threshold: 0.02
+env: {}   # FoldEnv settings, e.g. imitation_points: keypoints, joint_ref_on: targets

@@ -46,27 +46,30 @@ def object_generalized_force(scene, clip) -> np.ndarray:
     return out
 
 
-def contact_region(scene, clip, ref, threshold: float = 0.02):
+def contact_region(scene, clip, ref, threshold: float | None = None):
     """Per step the anchors within `threshold` of the robot hands at the reference state, with the
     anchors' object-frame positions/normals at the reference articulation (all steps batched)."""
-    import mujoco_warp as mjw
-
     from fold_warp.field.force_field import FieldConfig, ForceField
     from fold_warp.sim.batch import BatchSim
 
     N = clip.n_steps
-    sim = BatchSim(scene.model, N, "cpu", use_graph=False)
+    threshold = FieldConfig().contact_threshold if threshold is None else float(threshold)
+    sim = BatchSim(scene.model, N, "cpu", use_graph=False)  # every launch below runs on the CPU arrays' device
     sim.reset(qpos=ref.qpos)
-    mjw.kinematics(sim.m, sim.d)
-    ff = ForceField(scene, sim, clip, FieldConfig(contact_threshold=threshold, anchor_articulation="current"))
-    ff._set_step(np.minimum(np.arange(N), N - 1))
-    ff.compute()
-    o = ff.outputs()
+    sim.kinematics()
+    import warp as wp
+
+    with wp.ScopedDevice(sim.device):
+        ff = ForceField(scene, sim, clip, FieldConfig(contact_threshold=threshold, anchor_articulation="current"))
+        ff._set_step(np.minimum(np.arange(N), N - 1))
+        ff.compute()
+        o = ff.outputs()
     return o["anchor_pos"], o["anchor_normal"], o["mask"]
 
 
-def build_field_dataset(scene, clip, ref, samples_per_step: int = 4, threshold: float = 0.01, seed: int = 0,
+def build_field_dataset(scene, clip, ref, samples_per_step: int = 4, threshold: float | None = None, seed: int = 0,
                         progress: bool = False) -> dict:
+    """`threshold`: the contact-map distance (m); None = `FieldConfig`'s, the one the online field uses."""
     from fold_warp.field.allocation import ProxSuiteAllocator
 
     rng = np.random.default_rng(seed)

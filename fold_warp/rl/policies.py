@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from fold_warp.rl.ppo import ActorCritic, RunningNorm, mlp
+from fold_warp.rl.ppo import ActorCritic, RunningNorm, ValueNorm, mlp
 
 
 class ResidualPolicy(nn.Module):
@@ -35,6 +35,7 @@ class ResidualPolicy(nn.Module):
         nn.init.zeros_(self.actor[-1].bias)
         self.critic = mlp(in_dim, hidden, 1)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
+        self.value_norm = ValueNorm()
 
     def update_norm(self, obs):
         self.norm.update(self._inputs(obs))
@@ -49,8 +50,11 @@ class ResidualPolicy(nn.Module):
     def dist(self, obs):
         return torch.distributions.Normal(self.mean_action(obs), self.log_std.exp())
 
-    def value(self, obs):
+    def value_normalised(self, obs):
         return self.critic(self.norm(self._inputs(obs))).squeeze(-1)
+
+    def value(self, obs):
+        return self.value_norm.denormalise(self.value_normalised(obs))
 
     @torch.no_grad()
     def act(self, obs, deterministic: bool = False):

@@ -27,9 +27,17 @@ class PPOConfig:
     value_clip: float = 0.2
     grad_norm: float = 1.0
     entropy: float = 0.0
-    value_coef: float = 1.0
+    value_coef: float = 1.0  # x 0.5 (v - R)^2; rl_games' critic_coef
     init_log_std: float = -1.0
     hidden: tuple = (512, 256, 128)
+    lr_schedule: str = "fixed"  # or "adaptive": rsl_rl/rl_games' KL-driven learning rate
+    desired_kl: float = 0.008  # adaptive: lr / 1.5 above 2 x this KL, x 1.5 below half of it
+    lr_min: float = 1e-5
+    lr_max: float = 1e-2
+    value_norm: bool = False  # the critic predicts returns normalised by their running mean / std
+    reward_scale: float = 1.0  # rewards are multiplied by this before PPO sees them
+    bootstrap_timeouts: bool = True  # time-outs (clip end) add gamma * V(final obs): truncated, not terminal
+    critic_warmup_epochs: int = 0  # epochs at the start that train the critic only (actor frozen)
 
     def to_dict(self):
         return asdict(self)
@@ -84,6 +92,7 @@ class ActorCritic(nn.Module):
         self.actor = mlp(obs_dim, hidden, act_dim)
         self.critic = mlp(obs_dim, hidden, 1)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
+        self.value_norm = ValueNorm()
 
     def update_norm(self, obs):
         self.norm.update(obs)
@@ -94,14 +103,39 @@ class ActorCritic(nn.Module):
     def dist(self, obs):
         return torch.distributions.Normal(self.mean_action(obs), self.log_std.exp())
 
-    def value(self, obs):
+    def value_normalised(self, obs):
         return self.critic(self.norm(obs)).squeeze(-1)
+
+    def value(self, obs):
+        return self.value_norm.denormalise(self.value_normalised(obs))
 
     @torch.no_grad()
     def act(self, obs, deterministic: bool = False):
         if deterministic:
             return self.mean_action(obs)
         return self.dist(obs).sample()
+
+
+class ValueNorm(nn.Module):
+    """Running mean / std of the returns (rl_games' ``normalize_value``): the critic predicts
+    (R - mean) / std. Identity until `update` is called, so a policy trained without it is unchanged."""
+
+    def __init__(self):
+        super().__init__()
+        self.stats = RunningNorm(1, clip=float("inf"))
+
+    @property
+    def std(self):
+        return torch.sqrt(self.stats.var + 1e-8)
+
+    def update(self, returns):
+        self.stats.update(returns.reshape(-1, 1))
+
+    def normalise(self, x):
+        return (x - self.stats.mean) / self.std
+
+    def denormalise(self, x):
+        return x * self.std + self.stats.mean
 
 
 class Rollout:
@@ -136,15 +170,39 @@ class PPO:
     def __init__(self, policy: ActorCritic, config: PPOConfig, params=None):
         self.policy, self.cfg = policy, config
         self.params = list(params) if params is not None else [p for p in policy.parameters() if p.requires_grad]
+        if config.lr_schedule not in ("fixed", "adaptive"):
+            raise ValueError(f"ppo.lr_schedule {config.lr_schedule!r}: expected 'fixed' or 'adaptive'")
         self.opt = torch.optim.Adam(self.params, lr=config.lr)
 
-    def update(self, buf: Rollout, generator: torch.Generator | None = None) -> dict:
+    @property
+    def lr(self) -> float:
+        return float(self.opt.param_groups[0]["lr"])
+
+    def _adapt_lr(self, kl: float) -> None:
+        """rsl_rl's adaptive schedule on the minibatch KL (the same on every rank: KL is all-reduced)."""
+        c = self.cfg
+        lr = self.lr
+        if kl > 2.0 * c.desired_kl:
+            lr = max(c.lr_min, lr / 1.5)
+        elif 0.0 < kl < 0.5 * c.desired_kl:
+            lr = min(c.lr_max, lr * 1.5)
+        for g in self.opt.param_groups:
+            g["lr"] = lr
+
+    def update(self, buf: Rollout, generator: torch.Generator | None = None, critic_only: bool = False) -> dict:
+        """Mini-epochs of clipped-surrogate + clipped value loss over the rollout. With value
+        normalisation the returns' running statistics are updated first and the critic is fit to
+        normalised targets; `critic_only`: the actor's loss is left out (critic warm-up)."""
         c = self.cfg
         H, n = buf.k, buf.obs.shape[1]
+        vn = getattr(self.policy, "value_norm", None) if c.value_norm else None
         obs = buf.obs[:H].reshape(H * n, -1)
         act = buf.act[:H].reshape(H * n, -1)
         logp_old, val_old = buf.logp[:H].reshape(-1), buf.val[:H].reshape(-1)
         ret, adv = buf.ret[:H].reshape(-1), buf.adv[:H].reshape(-1)
+        if vn is not None:  # fit normalised targets; the old values in the same (updated) units
+            vn.update(ret)
+            ret, val_old = vn.normalise(ret), vn.normalise(val_old)
         if D.enabled():  # global advantage statistics (two passes)
             cnt = D.all_reduce_sum(torch.tensor(float(adv.numel()), device=adv.device))
             mean = D.all_reduce_sum(adv.sum()) / cnt
@@ -154,7 +212,8 @@ class PPO:
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         total = H * n
         mb = min(c.minibatch, total)
-        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_frac": 0.0}
+        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_frac": 0.0, "lr": 0.0}
+        value_fn = self.policy.value_normalised if vn is not None else self.policy.value
         count = 0
         for _ in range(c.mini_epochs):
             perm = torch.randperm(total, device=obs.device, generator=generator)
@@ -166,21 +225,29 @@ class PPO:
                 s1 = ratio * adv[i]
                 s2 = torch.clamp(ratio, 1 - c.clip, 1 + c.clip) * adv[i]
                 pol = -torch.min(s1, s2).mean()
-                v = self.policy.value(obs[i])
+                v = value_fn(obs[i])
                 v_clip = val_old[i] + torch.clamp(v - val_old[i], -c.value_clip, c.value_clip)
                 vl = 0.5 * torch.max((v - ret[i]) ** 2, (v_clip - ret[i]) ** 2).mean()
                 ent = d.entropy().sum(-1).mean()
-                loss = pol + c.value_coef * vl - c.entropy * ent
+                loss = c.value_coef * vl if critic_only else pol + c.value_coef * vl - c.entropy * ent
                 self.opt.zero_grad(set_to_none=True)
                 loss.backward()
                 D.average_gradients(self.params)
                 nn.utils.clip_grad_norm_(self.params, c.grad_norm)
                 self.opt.step()
                 with torch.no_grad():
+                    log_ratio = logp - logp_old[i]
+                    kl = ((torch.exp(log_ratio) - 1.0) - log_ratio).mean()  # the k3 estimator, >= 0
+                    if D.enabled():
+                        kl = D.all_reduce_sum(kl) / D.world_size()
+                    stats["lr"] += self.lr
                     stats["policy_loss"] += pol.item()
                     stats["value_loss"] += vl.item()
                     stats["entropy"] += ent.item()
-                    stats["approx_kl"] += (logp_old[i] - logp).mean().item()
+                    kl = kl.item()
+                    stats["approx_kl"] += kl
                     stats["clip_frac"] += ((ratio - 1).abs() > c.clip).float().mean().item()
+                if c.lr_schedule == "adaptive" and not critic_only:
+                    self._adapt_lr(kl)
                 count += 1
         return {k: v / max(count, 1) for k, v in stats.items()}

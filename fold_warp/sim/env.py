@@ -45,6 +45,8 @@ class EnvConfig:
     hands_away: bool = False  # diagnostics: hold the hands at their home pose (VOC-only tracking)
     latent_in_obs: bool | None = None  # append the 128-d field latent (None: residual mode only;
     # True in another mode = the CHORD-style integration: the latent appended to that method's input)
+    imitation_points: str = "fingertips"  # hand-imitation term over "fingertips" (the paper) or all "keypoints"
+    joint_ref_on: str = "achieved"  # joint-reference term on "achieved" joint positions (the paper) or "targets"
     seed: int = 0
     world_offset: int = 0  # distributed: this process simulates worlds [offset, offset + nworld) of
     global_nworld: int | None = None  # a global batch; random draws are made for all and sliced
@@ -56,7 +58,7 @@ class EnvConfig:
 
 class FoldEnv:
     def __init__(self, scene, clip, reference, nworld: int, device: str | None = None,
-                 config: EnvConfig = EnvConfig(), voc=None):
+                 config: EnvConfig | None = None, voc=None):
         import torch
         import warp as wp
         from scipy.spatial.transform import Rotation
@@ -65,11 +67,17 @@ class FoldEnv:
         from fold_warp.sim.batch import BatchSim, resolve_device
         from fold_warp.sim.voc import VOCCurriculum
 
+        config = EnvConfig() if config is None else config
         if config.mode not in MODES:
             raise SimulationError(f"env mode {config.mode!r}: expected one of {MODES}")
+        if config.imitation_points not in ("fingertips", "keypoints"):
+            raise SimulationError(f"imitation_points {config.imitation_points!r}: 'fingertips' or 'keypoints'")
+        if config.joint_ref_on not in ("achieved", "targets"):
+            raise SimulationError(f"joint_ref_on {config.joint_ref_on!r}: 'achieved' or 'targets'")
         if reference.qpos.shape[0] != clip.n_steps:
             raise SimulationError(f"reference has {reference.qpos.shape[0]} steps, the clip {clip.n_steps}")
         self.scene, self.clip, self.ref, self.config = scene, clip, reference, config
+        self._wp = wp
         self.device = resolve_device(device)
         self.tdev = torch.device("cuda", int(self.device.split(":")[1])) if self.device.startswith("cuda") else torch.device("cpu")
         if self.device.startswith("cuda"):
@@ -84,7 +92,7 @@ class FoldEnv:
                             home_qpos=reference.qpos[0], home_ctrl=reference.ctrl[0])
         self.substeps = 2
         self.voc = voc if voc is not None else VOCCurriculum(clip.demo.T, enabled=config.mode == "residual"
-                                                             or config.mode == "baseline")
+                                                             or config.mode == "baseline", episode_steps=clip.n_steps)
         self.weights = R.REWARD_WEIGHTS["imitator" if self.imitator else config.rewards]
         m = scene.model
         t = lambda x, dt=torch.float32: torch.as_tensor(np.asarray(x), dtype=dt, device=self.tdev)  # noqa: E731
@@ -104,6 +112,7 @@ class FoldEnv:
         self.kp_valid = t(np.isfinite(kp[0]).all(-1), torch.bool)  # (2, 21)
         self.r_kp = t(np.nan_to_num(kp))
         self.r_tips = t(np.stack([reference.fingertips[s] for s in sides], 1))
+        self.tips_valid = torch.ones(self.r_tips.shape[1:3], dtype=torch.bool, device=self.tdev)
         self.r_contacts = t(np.concatenate([np.nan_to_num(reference.contact_links[s], nan=0.0) for s in sides], 1))
         # indices
         H = [scene.hands[s] for s in sides]
@@ -196,11 +205,16 @@ class FoldEnv:
         self.kv_gain = torch.zeros(W, device=self.tdev)
         self.force_range = torch.zeros(W, device=self.tdev)
         self.ep_return = torch.zeros(W, device=self.tdev)
+        self.assisted = torch.zeros(W, dtype=torch.bool, device=self.tdev)  # the episode ran with VOC help
         self.ep_terms = {}
         self.prev = None
         self.latent = torch.zeros(W, LATENT_DIM, device=self.tdev)
         self.latent_fn = None
         self._part_tensor = torch.as_tensor(np.asarray(scene.anchors.part), dtype=torch.long, device=self.tdev)
+        # anchors in their part's frame and the part's body (for the tip-surface distance feature)
+        self.anchor_local = t(scene.anchors.pos)
+        self.anchor_body = torch.as_tensor(np.where(np.asarray(scene.anchors.part) == 0, scene.obj_bodies["top"],
+                                                    scene.obj_bodies["bottom"]), dtype=torch.long, device=self.tdev)
         self.field = None
         if config.field and not self.imitator:
             self.field = ForceField(scene, self.sim, clip, FieldConfig(**config.field_config))
@@ -222,6 +236,15 @@ class FoldEnv:
         self.kp_gain[idx] = g["kp"][0] + (g["kp"][1] - g["kp"][0]) * u
         self.kv_gain[idx] = g["kv"][0] + (g["kv"][1] - g["kv"][0]) * u
         self.force_range[idx] = g["force_range"]
+        self.assisted[idx] |= (self.kp_gain[idx] > 0) | (self.kv_gain[idx] > 0)
+
+    def apply_voc_gains(self) -> None:
+        """Redraw every world's VOC gains within the curriculum's current bounds (after a decay,
+        dial-back or zero): running episodes follow the schedule at once, and zero is zero for all."""
+        import torch
+
+        with self._wp.ScopedDevice(self.device):
+            self._sample_gains(torch.arange(self.nworld, device=self.tdev))
 
     def _global_draw(self, draw):
         """A random draw for every world of the global batch, this process's slice (all worlds)."""
@@ -231,10 +254,12 @@ class FoldEnv:
 
     def reset(self, mask=None):
         """Reset the selected worlds (torch bool (W,), None = all) to their start frame, on device."""
+        with self._wp.ScopedDevice(self.device):
+            self._reset(mask)
+
+    def _reset(self, mask):
         import torch
         import warp as wp
-
-        import mujoco_warp as mjw
 
         if mask is None:
             mask = torch.ones(self.nworld, dtype=torch.bool, device=self.tdev)
@@ -266,13 +291,21 @@ class FoldEnv:
         self._reset_views["ctrl"][idx] = self.r_ctrl[tl]
         m = torch.zeros(self.nworld, dtype=torch.bool, device=self.tdev)
         m[idx] = True
-        self.sim._restore(wp.from_torch(m))
-        mjw.kinematics(self.sim.m, self.sim.d)
+        self.sim.restore(wp.from_torch(m))
+        self.sim.kinematics()
+        self.assisted[idx] = False
         self._sample_gains(idx)
         self.ep_return[idx] = 0.0
         for v in self.ep_terms.values():
             v[idx] = 0.0
-        self.prev = None
+        # the motion term's history: the reset worlds start from their new state, the others keep theirs
+        _, tips, wpos, wquat = self._hand_state()
+        cur = {"tips": tips, "wpos": wpos, "wquat": wquat}
+        if self.prev is None:
+            self.prev = {k: v.clone() for k, v in cur.items()}
+        else:
+            for k, v in cur.items():
+                self.prev[k][idx] = v[idx]
 
     def _object_state(self):
         q, v = self.views["qpos"], self.views["qvel"]
@@ -280,6 +313,13 @@ class FoldEnv:
         quat = quat / quat.norm(dim=-1, keepdim=True)
         linvel, angvel_b = v[:, self.obj_v.start:self.obj_v.start + 3], v[:, self.obj_v.start + 3:self.obj_v.stop]
         return pos, quat, linvel, angvel_b, q[:, self.hinge_q], v[:, self.hinge_v]
+
+    def anchor_world(self):
+        """(W, N, 3) world positions of the surface anchors at the parts' current poses."""
+        xpos, xquat = self.sim.torch_view("xpos"), self.sim.torch_view("xquat")
+        b = self.anchor_body
+        q = xquat[:, b]
+        return xpos[:, b] + R.quat_apply(q / q.norm(dim=-1, keepdim=True).clamp_min(1e-9), self.anchor_local.expand_as(xpos[:, b]))
 
     def _hand_state(self):
         import torch
@@ -311,6 +351,11 @@ class FoldEnv:
         return t1
 
     def step(self, actions):
+        """One control step: (obs, reward, done, info). Every launch runs on the environment's device."""
+        with self._wp.ScopedDevice(self.device):
+            return self._step(actions)
+
+    def _step(self, actions):
         import time
 
         import torch
@@ -370,13 +415,26 @@ class FoldEnv:
         info["episode_length"] = (self.t - self.ep_start).clone()
         info["episode_return"] = self.ep_return.clone()
         info["episode_terms"] = {k: v.clone() for k, v in self.ep_terms.items()}
+        info["episode_assisted"] = self.assisted.clone()
+        info["episode_end"] = self.t.clone()  # the clip step each episode reached (random starts: not its length)
+        info["final_obs"] = obs  # before any reset: what a time-out bootstraps from
         self.steps += 1
         t0 = self._mark("rewards_obs", t0)
         if done.any() and self.config.auto_reset:
-            self.reset(done)
+            self._reset(done)
             obs = self.observations()
         self._mark("resets", t0)
         return obs, reward, done, info
+
+    def refresh_latent(self):
+        """Compute the field and the latent for the current state (no step) and return the
+        observations: the first step of a rollout then sees the real latent, not zeros."""
+        with self._wp.ScopedDevice(self.device):
+            if self.field is not None:
+                self.field.compute()
+                if self.latent_fn is not None:
+                    self.latent = self.latent_fn(self)
+            return self.observations()
 
     def _apply_voc(self, tn):
         import torch
@@ -434,10 +492,17 @@ class FoldEnv:
         pos, quat, _, _, al, _ = self._object_state()
         task, d_p, d_r = R.task_reward(pos, quat, al, self.r_pos[tt], self.r_quat[tt], self.r_alpha[tt])
         kp, tips, wpos, wquat = self._hand_state()
-        imi = R.imitation_reward(wpos, wquat, kp, self.r_wrist_pos[tt], self.r_wrist_quat[tt], self.r_kp[tt],
-                                 self.kp_valid)
-        ctrl = self.views["ctrl"]
-        fingers = torch.cat([ctrl[:, fa] for fa in self.finger_act], 1)
+        if self.config.imitation_points == "fingertips":  # the paper: wrist poses and fingertip positions
+            imi = R.imitation_reward(wpos, wquat, tips, self.r_wrist_pos[tt], self.r_wrist_quat[tt], self.r_tips[tt],
+                                     self.tips_valid)
+        else:
+            imi = R.imitation_reward(wpos, wquat, kp, self.r_wrist_pos[tt], self.r_wrist_quat[tt], self.r_kp[tt],
+                                     self.kp_valid)
+        if self.config.joint_ref_on == "achieved":  # the paper: robot joint positions vs the retargeted reference
+            fingers = self.views["qpos"][:, self.finger_act_qpos]
+        else:
+            ctrl = self.views["ctrl"]
+            fingers = torch.cat([ctrl[:, fa] for fa in self.finger_act], 1)
         bc = R.joint_ref_reward(fingers, self.r_finger_ctrl[tt], self.joint_ranges)
         acc_pos = wp.to_torch(self.cstats["acc_pos"])[:, :self.n_slots]
         acc_w = wp.to_torch(self.cstats["acc_w"])[:, :self.n_slots]
@@ -447,14 +512,11 @@ class FoldEnv:
         terms = {"task": task, "imitation": imi, "joint_ref": bc, "contact": con,
                  "high_force": R.high_force_penalty(pair), "action": R.action_penalty(a),
                  "penetration": depth.clamp_min(0).sum(-1)}
-        if self.prev is not None:
-            p = self.prev
-            tp = (tt - 1).clamp_min(0)
-            terms["motion"] = R.motion_reward(tips, p["tips"], self.r_tips[tt], self.r_tips[tp], wpos, p["wpos"],
-                                              self.r_wrist_pos[tt], self.r_wrist_pos[tp], wquat, p["wquat"],
-                                              self.r_wrist_quat[tt], self.r_wrist_quat[tp])
-        else:
-            terms["motion"] = torch.ones_like(task)
+        p = self.prev  # every world's hand state one control step ago (reset worlds: their reset state)
+        tp = (tt - 1).clamp_min(0)
+        terms["motion"] = R.motion_reward(tips, p["tips"], self.r_tips[tt], self.r_tips[tp], wpos, p["wpos"],
+                                          self.r_wrist_pos[tt], self.r_wrist_pos[tp], wquat, p["wquat"],
+                                          self.r_wrist_quat[tt], self.r_wrist_quat[tp])
         self.prev = {"tips": tips.clone(), "wpos": wpos.clone(), "wquat": wquat.clone()}
         info = {"pos_err": d_p, "rot_err_deg": d_r * (180.0 / np.pi),
                 "joint_err_deg": (al - self.r_alpha[tt]).abs() * (180.0 / np.pi), "contact_reward": con,
@@ -469,8 +531,8 @@ class FoldEnv:
         fail = torch.zeros_like(end)
         if self.config.early_termination and not self.imitator:
             fail = (info["pos_err"] > self.config.term_pos) | (info["rot_err_deg"] > np.degrees(self.config.term_rot))
-        bad = wp.to_torch(self.sim._bad).to(torch.bool)
-        ovf = wp.to_torch(self.sim._overflow_count)
+        bad = wp.to_torch(self.sim.bad).to(torch.bool)
+        ovf = wp.to_torch(self.sim.overflow_count)
         if self._ovf_prev is None:
             self._ovf_prev = torch.zeros_like(ovf)
         overflow = ovf > self._ovf_prev  # overflowed during this step (contact/constraint buffers)
@@ -481,6 +543,7 @@ class FoldEnv:
         info["failed"] = fail
         info["nan"] = bad
         info["timeout"] = end
+        info["time_out"] = end & ~fail & ~bad  # truncated, not terminal: PPO bootstraps these
         return end | fail | bad, info
 
     # ------------------------------------------------------------------ observations
@@ -498,14 +561,9 @@ class FoldEnv:
         kp, tips, wpos, wquat = self._hand_state()
         rot_delta = R.quat_err_rotvec(self.r_quat[tn], quat)
         wrot_delta = R.quat_err_rotvec(self.r_wrist_quat[tn], wquat).reshape(self.nworld, -1)
-        # fingertip-object distance: to the nearest object anchor (world) from the field, else the object origin
-        if self.field is not None:
-            import warp as wp
-
-            anchors = wp.to_torch(self.field.world_pos)
-            d = torch.cdist(tips.reshape(self.nworld, -1, 3), anchors).min(-1).values
-        else:
-            d = (tips.reshape(self.nworld, -1, 3) - pos[:, None]).norm(dim=-1)
+        # fingertip-surface distance: to the nearest anchor on the object's parts at their current pose,
+        # computed the same way in every stage (the frozen imitator sees the same inputs in stage 2)
+        d = torch.cdist(tips.reshape(self.nworld, -1, 3), self.anchor_world()).min(-1).values
         parts = [q[:, self.finger_qpos], v[:, self.finger_qvel], wpos.reshape(self.nworld, -1),
                  wquat.reshape(self.nworld, -1), pos, quat, lv, av, al[:, None], alv[:, None],
                  self.r_pos[tn] - pos, rot_delta, (self.r_alpha[tn] - al)[:, None],
@@ -522,6 +580,8 @@ class FoldEnv:
     _SIM_FIELDS = ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "xfrc_applied", "qfrc_applied", "time",
                    "xpos", "xquat", "xmat", "xipos", "site_xpos", "site_xmat", "geom_xpos", "geom_xmat", "qfrc_bias")
 
+    _EPISODE_FIELDS = ("t", "ep_start", "kp_gain", "kv_gain", "force_range", "ep_return", "assisted")
+
     def state_dict(self) -> dict:
         """Everything a resumed run needs to continue bit-for-bit (CPU): simulator state, reset
         states, per-world episode state, VOC gains and curriculum, random generator."""
@@ -529,7 +589,7 @@ class FoldEnv:
 
         out = {k: wp.to_torch(getattr(self.sim.d, k)).clone().cpu() for k in self._SIM_FIELDS}
         out.update({f"reset_{k}": v.clone().cpu() for k, v in self._reset_views.items()})
-        for k in ("t", "ep_start", "kp_gain", "kv_gain", "force_range", "ep_return"):
+        for k in self._EPISODE_FIELDS:
             out[k] = getattr(self, k).clone().cpu()
         out["ep_terms"] = {k: v.clone().cpu() for k, v in self.ep_terms.items()}
         out["prev"] = None if self.prev is None else {k: v.clone().cpu() for k, v in self.prev.items()}
@@ -547,11 +607,11 @@ class FoldEnv:
             wp.to_torch(getattr(self.sim.d, k)).copy_(s[k].to(self.tdev))
         for k, v in self._reset_views.items():
             v.copy_(s[f"reset_{k}"].to(self.tdev))
-        for k in ("t", "ep_start", "kp_gain", "kv_gain", "force_range", "ep_return"):
+        for k in self._EPISODE_FIELDS:
             getattr(self, k).copy_(s[k].to(self.tdev))
         self.ep_terms = {k: v.to(self.tdev) for k, v in s["ep_terms"].items()}
         self.prev = None if s["prev"] is None else {k: v.to(self.tdev) for k, v in s["prev"].items()}
-        self.gen.set_state(s["gen"])
+        self.gen.set_state(s["gen"].cpu())  # a generator's state is a CPU ByteTensor, also for CUDA
         self.voc.load_state_dict(s["voc"])
         self.latent.copy_(s["latent"].to(self.tdev))
         if self.field is not None and "field_world_pos" in s:

@@ -57,15 +57,23 @@ def max_epochs(clip_frames: int) -> int:
 class VOCCurriculum:
     """Gain bounds and the decay schedule (host side; one update per epoch)."""
 
-    def __init__(self, clip_frames: int, config: VOCConfig = VOCConfig(), enabled: bool = True):
+    def __init__(self, clip_frames: int, config: VOCConfig | None = None, enabled: bool = True,
+                 episode_steps: int | None = None):
+        """`clip_frames`: the clip's length in source frames (the paper's 200-frame budget groups);
+        `episode_steps`: its length in control steps (60 Hz), the unit of the episode-length tests
+        (default `clip_frames`). Episode lengths fed to `add_episodes` are the clip step each
+        episode reached, so random-start episodes that run to the clip's end count as complete."""
+        config = VOCConfig() if config is None else config
         self.config = config
         self.clip_frames = int(clip_frames)
+        self.episode_steps = int(episode_steps) if episode_steps is not None else self.clip_frames
         self.forced_zero = forced_zero_epoch(clip_frames)
         c = config
         self.kp_hi, self.kv_hi = (c.kp, c.kv) if enabled else (0.0, 0.0)
         self.kp_lo, self.kv_lo = self.kp_hi, self.kv_hi
         self.force_range = c.force_range if enabled else 0.0
         self.zero = not enabled
+        self.enabled_at_start = bool(enabled)
         self.last_decay = -10 ** 9
         self.last_rollback = -10 ** 9
         self.short_since = None
@@ -111,7 +119,7 @@ class VOCCurriculum:
         else:
             self.short_since = None
         ok = all(self._mean(k) >= v for k, v in c.thresholds.items())
-        if ok and length >= self.clip_frames - 2 and epoch - self.last_decay >= c.min_spacing:
+        if ok and length >= self.episode_steps - 2 and epoch - self.last_decay >= c.min_spacing:
             self._prev.append((self.kp_lo, self.kp_hi, self.kv_lo, self.kv_hi))
             self.kp_hi *= c.decay
             self.kv_hi *= c.decay
@@ -131,7 +139,8 @@ class VOCCurriculum:
         return event
 
     def state_dict(self) -> dict:
-        return {"config": asdict(self.config), "clip_frames": self.clip_frames, "kp": [self.kp_lo, self.kp_hi],
+        return {"config": asdict(self.config), "clip_frames": self.clip_frames, "episode_steps": self.episode_steps,
+                "forced_zero": self.forced_zero, "enabled_at_start": self.enabled_at_start, "kp": [self.kp_lo, self.kp_hi],
                 "kv": [self.kv_lo, self.kv_hi], "force_range": self.force_range, "zero": self.zero,
                 "last_decay": self.last_decay, "last_rollback": self.last_rollback, "short_since": self.short_since,
                 "history": list(self.history), "stats": {k: list(v) for k, v in self.stats.items()},
@@ -140,7 +149,9 @@ class VOCCurriculum:
     def load_state_dict(self, s: dict) -> None:
         self.config = VOCConfig(**s["config"])
         self.clip_frames = s["clip_frames"]
-        self.forced_zero = forced_zero_epoch(self.clip_frames)
+        self.episode_steps = s.get("episode_steps", self.clip_frames)
+        self.enabled_at_start = s.get("enabled_at_start", not s["zero"])
+        self.forced_zero = s.get("forced_zero", forced_zero_epoch(self.clip_frames))
         (self.kp_lo, self.kp_hi), (self.kv_lo, self.kv_hi) = s["kp"], s["kv"]
         self.force_range, self.zero = s["force_range"], s["zero"]
         self.last_decay, self.last_rollback, self.short_since = s["last_decay"], s["last_rollback"], s["short_since"]
