@@ -5,8 +5,10 @@ resultant fits the wrench: min 0.5 ||G f - w||^2 + 0.5 lam ||f||^2 with masked a
 and every active anchor's force in its admissible set P_k (``admissible_set``: 0 <= n.f <= fmax and
 the 4-facet friction pyramid |t_i.f| <= mu n.f).
 
-- ``solver="warp"``: the batched interior-point solver in `fold_warp.kernels.qp` (one thread per
-  world, FP64, runs on CPU or GPU, fixed iteration budget, certified duality gap per world);
+- ``solver="warp"``: the batched solver in `fold_warp.kernels.qp` (FP64, CPU or GPU): one block of
+  lanes per world over its active anchors; interior-point iterations then semismooth Newton on the
+  6-D dual, or Newton alone from the previous call's certified dual (warm start); certified duality
+  gap per world (``method="ipm"``: the older one-thread-per-world interior-point kernel);
 - ``solver="proxsuite"``: the reference, ProxSuite's dense BatchQP solved in parallel over the CPU
   threads, tight tolerances, status checked on every QP (ProxSuite's false PRIMAL_INFEASIBLE on
   these problems is avoided by tightening eps_primal_inf).
@@ -98,9 +100,10 @@ def violation(forces, anchor_normal, mask, mu: float = MU, fmax: float = FMAX) -
 @dataclass
 class AllocationInfo:
     status: np.ndarray  # (B,) int, see STATUS
-    iterations: np.ndarray  # (B,)
+    iterations: np.ndarray  # (B,) interior-point iterations (ProxSuite: its iterations)
     objective: np.ndarray  # (B,)
     gap: np.ndarray  # (B,) duality-gap certificate (warp) / ProxSuite's duality gap
+    newton_steps: np.ndarray | None = None  # (B,) dual Newton steps (warp, method "tiled")
 
     @property
     def n_nonfinite(self) -> int:
@@ -149,48 +152,127 @@ def _to_input_type(like, arr):
 
 class WarpAllocator:
     """The `warp` back-end for a fixed batch shape: device arrays reused across calls (warm start,
-    graph capture). ``solve_arrays`` works on Warp arrays directly (the simulator's hot path)."""
+    graph capture). ``solve_arrays`` works on Warp arrays directly (the simulator's hot path).
+
+    method "tiled" (default): one block of `block_dim` lanes per world (Warp's CPU backend runs one
+    lane unless ``wp.config.enable_cpu_blocks``); `max_iter` bounds the interior-point iterations,
+    `ipm_first` run before the first dual polish, `ipm_more` before each further one, `newton_steps`
+    per polish; a world is solved (status 0) when its certified gap <= tol * objective (+1e-14 (1 +
+    |w|^2)). With ``warm=True`` each world starts from its own last certified dual point (6 numbers,
+    kept on the device); an uncertified or reset world (``reset_worlds``) starts cold. A bad warm
+    start costs time, never accuracy: it falls back to the cold path.
+    method "ipm": the one-thread-per-world interior-point kernel (the previous solver)."""
 
     def __init__(self, nworld: int, nanchor: int, device: str | None = None, mu=MU, fmax=FMAX, lam=LAM,
-                 max_iter: int = 30, tol: float = 1e-10):
+                 max_iter: int = 30, tol: float | None = None, method: str = "tiled", block_dim: int = 32,
+                 ipm_first: int = 6, ipm_more: int = 4, newton_steps: int = 8):
         from fold_warp.kernels import qp
         from fold_warp.sim.batch import init_warp, resolve_device
 
+        if method not in ("tiled", "ipm"):
+            raise AllocationError(f"warp allocation method {method!r}: expected 'tiled' or 'ipm'")
         wp = init_warp()
         self.device = resolve_device(device)
         self.nworld, self.nanchor = nworld, nanchor
+        self.method, self.block_dim = method, int(block_dim)
+        self.ipm_first, self.ipm_more, self.newton_steps = int(ipm_first), int(ipm_more), int(newton_steps)
+        if tol is None:
+            tol = 1e-9 if method == "tiled" else 1e-10
         self.mu, self.fmax, self.lam, self.max_iter, self.tol = mu, fmax, lam, max_iter, tol
-        self.work = qp.alloc_work(nworld, nanchor, self.device)
-        self.pos = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
-        self.nrm = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
-        self.mask = wp.zeros((nworld, nanchor), dtype=wp.int32, device=self.device)
-        self.wrench = wp.zeros(nworld, dtype=qp.vec6d, device=self.device)
-        self.forces = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
-        self.info = wp.zeros(nworld, dtype=qp.vec4d, device=self.device)
-        self.status = wp.zeros(nworld, dtype=wp.int32, device=self.device)
-        self._warm_ok = False
+        with wp.ScopedDevice(self.device):
+            if method == "tiled":
+                self.work = qp.alloc_work_tiled(nworld, nanchor, self.device)
+            else:
+                self.work = qp.alloc_work(nworld, nanchor, self.device)
+            self.pos = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
+            self.nrm = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
+            self.mask = wp.zeros((nworld, nanchor), dtype=wp.int32, device=self.device)
+            self.wrench = wp.zeros(nworld, dtype=qp.vec6d, device=self.device)
+            self.forces = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
+            self.info = wp.zeros(nworld, dtype=qp.vec4d, device=self.device)
+            self.status = wp.zeros(nworld, dtype=wp.int32, device=self.device)
+        self._warm_ok = False  # method "ipm": the warm start needs one earlier solve
 
     def solve_arrays(self, warm: bool = False) -> None:
-        """Solve with the data already in self.pos/nrm/mask/wrench (device arrays)."""
+        """Solve with the data already in self.pos/nrm/mask/wrench (device arrays). One launch, no
+        host synchronisation (graph-capturable)."""
+        import warp as wp
+
         from fold_warp.kernels import qp
 
-        qp.allocate_ipm(self.pos, self.nrm, self.mask, self.wrench, self.mu, self.fmax, self.lam, self.max_iter,
-                        self.tol, int(warm and self._warm_ok), self.work, self.forces, self.info, self.status)
-        self._warm_ok = True
+        with wp.ScopedDevice(self.device):
+            if self.method == "tiled":
+                qp.allocate_tiled(self.pos, self.nrm, self.mask, self.wrench, self.mu, self.fmax, self.lam,
+                                  self.max_iter, self.ipm_first, self.ipm_more, self.newton_steps, self.tol, int(warm),
+                                  self.work, self.forces, self.info, self.status, block_dim=self.block_dim)
+            else:
+                qp.allocate_ipm(self.pos, self.nrm, self.mask, self.wrench, self.mu, self.fmax, self.lam,
+                                self.max_iter, self.tol, int(warm and self._warm_ok), self.work, self.forces,
+                                self.info, self.status)
+                self._warm_ok = True
+
+    def reset_worlds(self, mask=None) -> None:
+        """Forget the warm-start state of the worlds in `mask` ((nworld,) bool/int: NumPy, torch or a
+        Warp int32 array; None = all). Graph-capturable for device masks."""
+        import warp as wp
+
+        from fold_warp.kernels import qp
+
+        with wp.ScopedDevice(self.device):
+            if self.method != "tiled":
+                self._warm_ok = False if mask is None else self._warm_ok
+                return
+            if mask is None:
+                self.work["WOK"].zero_()
+                return
+            self._reset_mask = _as_warp_int_mask(mask, self.nworld, self.device)  # alive until the launch ran
+            qp.reset_warm(self._reset_mask, self.work["WOK"])
+
+    def read_info(self) -> AllocationInfo:
+        """Host copy of the last solve's per-world status, iterations, objective and certificate."""
+        info = self.info.numpy().copy()
+        st = self.status.numpy().copy()
+        if self.method == "tiled":
+            return AllocationInfo(st, info[:, 0].astype(int), info[:, 3], info[:, 2], info[:, 1].astype(int))
+        return AllocationInfo(st, info[:, 0].astype(int), info[:, 3], info[:, 2])
 
     def __call__(self, p, n, m, w, warm: bool = False):
         import warp as wp
 
         from fold_warp.kernels import qp
 
-        self.pos.assign(wp.array(p, dtype=wp.vec3d, device=self.device))
-        self.nrm.assign(wp.array(n, dtype=wp.vec3d, device=self.device))
-        self.mask.assign(wp.array(m.astype(np.int32), dtype=wp.int32, device=self.device))
-        self.wrench.assign(wp.array(w, dtype=qp.vec6d, device=self.device))
-        self.solve_arrays(warm)
-        info = self.info.numpy()
-        return self.forces.numpy(), AllocationInfo(self.status.numpy().copy(), info[:, 0].astype(int), info[:, 3],
-                                                   info[:, 2])
+        with wp.ScopedDevice(self.device):
+            self.pos.assign(wp.array(p, dtype=wp.vec3d, device=self.device))
+            self.nrm.assign(wp.array(n, dtype=wp.vec3d, device=self.device))
+            self.mask.assign(wp.array(np.asarray(m).astype(np.int32), dtype=wp.int32, device=self.device))
+            self.wrench.assign(wp.array(w, dtype=qp.vec6d, device=self.device))
+            self.solve_arrays(warm)
+        return self.forces.numpy().copy(), self.read_info()
+
+
+def _as_warp_int_mask(mask, nworld: int, device):
+    """(nworld,) world mask -> Warp int32 array on `device` (device tensors stay on the device)."""
+    import warp as wp
+
+    if isinstance(mask, wp.array):
+        if mask.dtype == wp.int32:
+            return mask
+        mask = wp.to_torch(mask)
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a dependency
+        torch = None
+    if torch is not None and isinstance(mask, torch.Tensor):
+        t = mask.reshape(-1).to(torch.int32).contiguous()
+        if t.numel() != nworld:
+            raise AllocationError(f"reset_worlds: mask has {t.numel()} entries, expected {nworld}")
+        if str(device).startswith("cuda"):
+            return wp.from_torch(t.to(wp.device_to_torch(device)), dtype=wp.int32)
+        mask = t.cpu().numpy()
+    m = np.asarray(mask).reshape(-1).astype(np.int32)
+    if m.size != nworld:
+        raise AllocationError(f"reset_worlds: mask has {m.size} entries, expected {nworld}")
+    return wp.array(m, dtype=wp.int32, device=device)
 
 
 class ProxSuiteAllocator:

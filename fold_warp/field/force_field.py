@@ -9,7 +9,9 @@ Per call (``compute(step)``), all as device launches (graph-capturable, no host 
    (`fold_warp.kernels.contact_map`);
 4. QP inputs in FP64; anchors in the object frame at the reference articulation (the paper's
    cached anchor geometry) or the current one;
-5. allocation: the Warp interior-point solver, or ProxSuite on the host;
+5. allocation: the Warp solver (one block per world; warm-started from each world's previous
+   certified dual point when ``warm_start``; `reset_worlds` makes reset worlds start cold), or
+   ProxSuite on the host;
 6. resultants: achieved wrench and 7-d generalized force.
 
 The field's forces are a policy input only; nothing here is applied to the simulated object.
@@ -41,8 +43,10 @@ class FieldConfig:
     dilation_radius: float = 0.0  # m; 0 = no dilation
     anchor_articulation: str = "reference"  # or "current"
     solver: str = "warp"  # or "proxsuite"
-    max_iter: int = 30
-    warm_start: bool = False
+    max_iter: int = 30  # interior-point iterations at most (warp)
+    warm_start: bool = True  # start each world from its last certified dual point (warp), last solution (proxsuite)
+    solver_method: str = "tiled"  # warp: "tiled" (one block per world) or "ipm" (one thread per world, the old kernel)
+    block_dim: int = 32  # warp "tiled": lanes per world on CUDA (the CPU backend runs 1)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -98,7 +102,8 @@ class ForceField:
         self.forces = z(wp.vec3, (B, N))
         self.achieved, self.generalized = z(vec6), z(vec7)
         self.qp_pos = z(wp.vec3, (B, N))
-        self.warp_solver = WarpAllocator(B, N, dev, config.mu, config.fmax, config.lam, config.max_iter)
+        self.warp_solver = WarpAllocator(B, N, dev, config.mu, config.fmax, config.lam, config.max_iter,
+                                         method=config.solver_method, block_dim=config.block_dim)
         self.prox_solver = ProxSuiteAllocator(config.mu, config.fmax, config.lam) if config.solver == "proxsuite" else None
         self.timings = {k: 0.0 for k in self.STAGES}
         self.calls = 0
@@ -112,7 +117,46 @@ class ForceField:
         self.step_index.assign(wp.array(np.ascontiguousarray(s), dtype=int, device=self.device))
 
     def compute(self, step=None, timed: bool = False) -> None:
-        """Update the field for every world; `step`: int or (nworld,) clip indices (None: keep)."""
+        """Update the field for every world; `step`: int or (nworld,) clip indices (None: keep).
+        A fixed launch sequence on the field's device, no host synchronisation unless `timed` (or the
+        proxsuite solver)."""
+        import warp as wp
+
+        with wp.ScopedDevice(self.device):
+            self._compute(step, timed)
+
+    def reset_worlds(self, mask=None) -> None:
+        """Worlds in `mask` ((nworld,) bool: torch, NumPy or Warp; None = all) start their next solve
+        cold (call it when worlds reset). Not required for correctness: a stale warm start only costs
+        time (the solver falls back to its cold path when the warm start does not certify)."""
+        import warp as wp
+
+        with wp.ScopedDevice(self.device):
+            self.warp_solver.reset_worlds(mask)
+            if self.prox_solver is not None:
+                if mask is None:
+                    self.prox_solver._prev.clear()
+                else:
+                    m = mask.detach().cpu().numpy() if hasattr(mask, "detach") else \
+                        (mask.numpy() if isinstance(mask, wp.array) else np.asarray(mask))
+                    for b in np.flatnonzero(m.reshape(-1)):
+                        self.prox_solver._prev.pop(int(b), None)
+
+    def warm_state(self) -> dict:
+        """Host copy of the warp solver's warm-start state (for exact resumes)."""
+        w = self.warp_solver.work
+        return {k: w[k].numpy().copy() for k in ("NU", "WOK") if k in w}
+
+    def load_warm_state(self, s: dict) -> None:
+        import warp as wp
+
+        w = self.warp_solver.work
+        with wp.ScopedDevice(self.device):
+            for k, v in s.items():
+                if k in w:
+                    w[k].assign(wp.array(np.asarray(v), dtype=w[k].dtype, device=self.device))
+
+    def _compute(self, step, timed: bool) -> None:
         import warp as wp
 
         from fold_warp.kernels import contact_map as cm
@@ -173,9 +217,10 @@ class ForceField:
 
         if not str(self.device).startswith("cuda") or self.config.solver != "warp":
             return None
-        self.compute()  # load every module before capturing
-        with wp.ScopedCapture(device=self.device) as cap:
-            self.compute()
+        with wp.ScopedDevice(self.device):
+            self.compute()  # load every module before capturing
+            with wp.ScopedCapture(device=self.device) as cap:
+                self.compute()
         return cap.graph
 
     def outputs(self) -> dict:
@@ -187,7 +232,11 @@ class ForceField:
                 "mask": self.mask.numpy().astype(bool), "distance": self.dist.numpy(),
                 "wrench_cmd": self.wrench_cmd.numpy(), "wrench_raw": self.wrench_raw.numpy(),
                 "wrench_achieved": self.achieved.numpy(), "generalized_force": self.generalized.numpy(),
-                "status": ws.status.numpy()}
+                "status": ws.status.numpy().copy()}
+
+    def solver_info(self):
+        """The last warp solve's per-world AllocationInfo (status, iterations, Newton steps, gap)."""
+        return self.warp_solver.read_info()
 
     def stage_ms(self) -> dict:
         n = max(self.calls, 1)
