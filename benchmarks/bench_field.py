@@ -2,10 +2,20 @@
 resultants): the Warp solver against ProxSuite on all CPU cores of the same machine, in one run.
 
     python benchmarks/bench_field.py --nworld 256,1024,4096 --anchors 256 --device cuda --out F.json
+    python benchmarks/bench_field.py --quick            # CPU smoke run (small batches, a few repeats)
 
-Writes JSON: per world count the Warp pipeline (CUDA-graph replay on GPU) and per-stage ms, the
-ProxSuite pipeline ms (the baseline, same states, same process), the speed-up, and the objective gap
-between the two solutions.
+Per world count (same states, same process):
+- ``warp_cold``: the field with the Warp solver (method "tiled", one block per world), no warm start:
+  every step solves from scratch (CUDA-graph replay on GPU, ms per step);
+- ``warp_warm``: the same on a sequence of consecutive control steps (every world advances one clip
+  step per call, so the contact map and the wrench change as in training), warm-started from the
+  previous step's dual; only the field's replay is timed;
+- ``warp_ipm``: the previous one-thread-per-world kernel (method "ipm"), the "before";
+- ``proxsuite``: the ProxSuite pipeline (the reference; cold), and the speed-up of each Warp variant;
+- solver statistics: status counts (1 = not certified), interior-point iterations and Newton steps
+  (mean / max), the largest certificate gap relative to the objective; the objective gap to
+  ProxSuite on the same states (relative to the ProxSuite objective), and of the warm-started
+  solution to a cold one on the last state of the sequence.
 """
 
 from __future__ import annotations
@@ -19,6 +29,97 @@ import time
 import numpy as np
 
 
+def _states(scene, clip, ref, nworld: int, offset: int = 0, seed: int = 0):
+    """Like fold_warp.profiling.field_states, `offset` clip steps later (same object perturbation)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    steps = np.linspace(0, clip.n_steps - 2, nworld).astype(np.int64)
+    steps = np.minimum(steps + offset, clip.n_steps - 2)
+    q = ref.qpos[steps].copy()
+    a = scene.obj_root_qpos
+    q[:, a:a + 3] += rng.normal(0, 0.005, (nworld, 3))
+    rot = Rotation.from_rotvec(rng.normal(0, 0.03, (nworld, 3))) * Rotation.from_quat(q[:, a + 3:a + 7][:, [1, 2, 3, 0]])
+    q[:, a + 3:a + 7] = rot.as_quat()[:, [3, 0, 1, 2]]
+    return steps, q
+
+
+def _set_state(ff, scene, clip, ref, offset: int) -> None:
+    import mujoco_warp as mjw
+
+    steps, q = _states(scene, clip, ref, ff.nworld, offset)
+    ff.sim.reset(qpos=q)
+    mjw.kinematics(ff.sim.m, ff.sim.d)
+    ff._set_step(steps)
+
+
+def _solver_stats(ff) -> dict:
+    info = ff.solver_info()
+    out = {"status_counts": {int(k): int(v) for k, v in zip(*np.unique(info.status, return_counts=True))},
+           "not_converged": int((info.status == 1).sum()),
+           "ipm_iterations": {"mean": float(info.iterations.mean()), "max": int(info.iterations.max())}}
+    if info.newton_steps is not None:
+        out["newton_steps"] = {"mean": float(info.newton_steps.mean()), "max": int(info.newton_steps.max())}
+    ok = info.status <= 1
+    if ok.any():
+        rel = info.gap[ok] / np.maximum(np.abs(info.objective[ok]), 1e-12)
+        out["certificate_gap_rel_max"] = float(rel.max())
+    return out
+
+
+def _time(ff, repeats: int, graph: bool, sequence=None) -> dict:
+    """ms per field step: graph replay on CUDA (eager elsewhere); per-stage ms (eager, timed).
+    `sequence` = (scene, clip, ref): each repeat first moves every world one clip step on (untimed)."""
+    import warp as wp
+
+    ff.compute()  # compile / warm up
+    ff.reset_timings()
+    for _ in range(max(1, repeats // 2)):
+        ff.compute(timed=True)
+    stages = ff.stage_ms()
+    g = ff.capture() if graph else None
+    if sequence is not None:
+        ff.reset_worlds()
+        _set_state(ff, *sequence, 0)
+        ff.compute()  # the first step of the sequence: cold
+    wp.synchronize_device(ff.device)
+    total = 0.0
+    t_all = time.perf_counter()
+    for r in range(repeats):
+        if sequence is not None:
+            _set_state(ff, *sequence, r + 1)
+            wp.synchronize_device(ff.device)
+        t0 = time.perf_counter()
+        if g is not None:
+            wp.capture_launch(g)
+        else:
+            ff.compute()
+        if sequence is not None:
+            wp.synchronize_device(ff.device)
+            total += time.perf_counter() - t0
+    wp.synchronize_device(ff.device)
+    if sequence is None:
+        total = time.perf_counter() - t_all
+    out = ff.outputs()
+    active = out["mask"].sum(1)
+    res = {"ms": 1000.0 * total / repeats, "graph": g is not None, "stages_ms": stages,
+           "active_anchors": {"mean": float(active.mean()), "min": int(active.min()), "max": int(active.max())}}
+    if ff.config.solver == "warp":
+        res.update(_solver_stats(ff))
+    return res
+
+
+def _rel_gap(a, b):
+    """Objective of field output `a` relative to `b` (the reference), on the same QP inputs."""
+    from fold_warp.field.allocation import objective
+
+    oa = objective(a["forces"].astype(np.float64), a["anchor_pos"], a["wrench_cmd"])
+    ob = objective(b["forces"].astype(np.float64), b["anchor_pos"], b["wrench_cmd"])
+    rel = (oa - ob) / np.maximum(np.abs(ob), 1e-12)
+    return {"max_rel": float(rel.max()), "median_rel": float(np.median(rel)), "min_rel": float(rel.min()),
+            "max_abs": float(np.abs(oa - ob).max())}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nworld", default="256,1024,4096")
@@ -27,45 +128,72 @@ def main(argv=None):
     ap.add_argument("--task", default="box-30-230-s01-use_01")
     ap.add_argument("--device", default=None)
     ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--block-dim", default="32", help="lanes per world (tiled solver); a list sweeps")
     ap.add_argument("--proxsuite-repeats", type=int, default=1)
     ap.add_argument("--no-proxsuite", action="store_true")
+    ap.add_argument("--no-ipm", action="store_true", help="skip the old one-thread-per-world kernel")
+    ap.add_argument("--quick", action="store_true", help="CPU smoke run: --device cpu --nworld 32,128 --repeats 3")
     ap.add_argument("--out", default="bench_field.json")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.device, args.nworld, args.repeats = args.device or "cpu", "32,128", min(args.repeats, 3)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-    from fold_warp.field.allocation import objective
     from fold_warp.field.force_field import FieldConfig
-    from fold_warp.profiling import _device_name, field_setup, make_field, time_field
+    from fold_warp.profiling import _device_name, field_setup, make_field
     from fold_warp.sim.batch import resolve_device
 
     device = resolve_device(args.device)
+    graph = str(device).startswith("cuda")
     t0 = time.time()
     scene, clip, ref = field_setup(args.hand, args.task, args.anchors)
     print(f"setup (synthetic demo + retarget {args.hand}): {time.time() - t0:.1f} s", flush=True)
+    seq = (scene, clip, ref)
+    bds = [int(x) for x in args.block_dim.split(",")]
     rows = []
     for W in [int(x) for x in args.nworld.split(",")]:
-        ff = make_field(scene, clip, ref, W, device)
-        warp = time_field(ff, args.repeats)
-        row = {"nworld": W, "warp": warp}
+        row = {"nworld": W}
+        for bd in bds:
+            sfx = "" if len(bds) == 1 else f"_bd{bd}"
+            cold = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=False, block_dim=bd))
+            row["warp_cold" + sfx] = _time(cold, args.repeats, graph)
+            warm = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=True, block_dim=bd))
+            row["warp_warm" + sfx] = _time(warm, args.repeats, graph, sequence=seq)
+            # the warm-started solution on the last state of the sequence against a cold solve of it
+            cold2 = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=False, block_dim=bd))
+            _set_state(cold2, *seq, args.repeats)
+            cold2.compute()
+            row["warm_vs_cold_objective_gap" + sfx] = _rel_gap(warm.outputs(), cold2.outputs())
+            print(f"nworld {W} block_dim {bd}: cold {row['warp_cold' + sfx]['ms']:.3f} ms "
+                  f"(ipm {row['warp_cold' + sfx]['ipm_iterations']}, newton {row['warp_cold' + sfx]['newton_steps']}, "
+                  f"not converged {row['warp_cold' + sfx]['not_converged']}), warm {row['warp_warm' + sfx]['ms']:.3f} ms "
+                  f"(ipm {row['warp_warm' + sfx]['ipm_iterations']}, newton {row['warp_warm' + sfx]['newton_steps']}, "
+                  f"not converged {row['warp_warm' + sfx]['not_converged']}), warm vs cold max rel objective "
+                  f"{row['warm_vs_cold_objective_gap' + sfx]['max_rel']:.1e}", flush=True)
+        if not args.no_ipm:
+            old = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=False, solver_method="ipm"))
+            row["warp_ipm"] = _time(old, args.repeats, graph)
+            print(f"nworld {W}: old ipm kernel {row['warp_ipm']['ms']:.3f} ms "
+                  f"(iterations {row['warp_ipm']['ipm_iterations']}, not converged {row['warp_ipm']['not_converged']})",
+                  flush=True)
         if not args.no_proxsuite:
-            pf = make_field(scene, clip, ref, W, device, FieldConfig(solver="proxsuite"))
-            prox = time_field(pf, args.proxsuite_repeats, graph=False)
-            row["proxsuite"] = prox
-            row["speedup_vs_proxsuite"] = prox["total_ms"] / warp["total_ms"]
-            a, b = ff.outputs(), pf.outputs()
-            ow = objective(a["forces"].astype(np.float64), a["anchor_pos"], a["wrench_cmd"])
-            op = objective(b["forces"].astype(np.float64), b["anchor_pos"], b["wrench_cmd"])
-            rel = (ow - op) / np.maximum(np.abs(op), 1e-12)
-            row["objective_gap"] = {"max_rel": float(rel.max()), "median_rel": float(np.median(rel)),
-                                    "max_abs": float(np.abs(ow - op).max())}
+            pf = make_field(scene, clip, ref, W, device, FieldConfig(solver="proxsuite", warm_start=False))
+            row["proxsuite"] = _time(pf, args.proxsuite_repeats, graph=False)
+            key0 = "warp_cold" if len(bds) == 1 else f"warp_cold_bd{bds[0]}"
+            ref_out = pf.outputs()
+            cold0 = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=False, block_dim=bds[0]))
+            cold0.compute()
+            row["objective_gap"] = _rel_gap(cold0.outputs(), ref_out)
+            for k in [k for k in row if k.startswith("warp_")]:
+                row["speedup_" + k] = row["proxsuite"]["ms"] / row[k]["ms"]
+            if "warp_ipm" in row:
+                row["objective_gap_ipm"] = _rel_gap(old.outputs(), ref_out)
+            print(f"nworld {W}: proxsuite {row['proxsuite']['ms']:.1f} ms, speed-up cold x{row['speedup_' + key0]:.0f}, "
+                  f"max rel objective gap to proxsuite {row['objective_gap']['max_rel']:.1e}", flush=True)
         rows.append(row)
-        msg = f"nworld {W}: warp {warp['total_ms']:.3f} ms/step (graph={warp['graph']})"
-        if "proxsuite" in row:
-            msg += (f", proxsuite {row['proxsuite']['total_ms']:.1f} ms, x{row['speedup_vs_proxsuite']:.0f}, "
-                    f"max rel objective gap {row['objective_gap']['max_rel']:.1e}")
-        print(msg + f", active anchors {warp['active_anchors']}", flush=True)
     out = {"device": device, "device_name": _device_name(device), "cpu_threads": os.cpu_count(),
-           "host": platform.node(), "hand": args.hand, "task": args.task, "anchors": args.anchors, "rows": rows}
+           "host": platform.node(), "hand": args.hand, "task": args.task, "anchors": args.anchors,
+           "repeats": args.repeats, "block_dims": bds, "rows": rows}
     with open(args.out, "w") as f:
         json.dump(out, f, indent=2)
     print(f"wrote {args.out}")

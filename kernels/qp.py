@@ -973,12 +973,13 @@ def _allocate_tiled(
     obj_best = wp.float64(0.0)
     if warm != 0 and WOK[w] != 0:
         r = _newton(w, lane, bd, nact, NU[w], wr, P, BS, mu, fmax, lam, tol, newton_steps)
-        nu_best = vec6d(r[0], r[1], r[2], r[3], r[4], r[5])
-        gap_best = r[6]
-        obj_best = r[7]
         nt_it += int(r[8])
-        if _certified(gap_best, obj_best, tol, wr):
-            done = 1
+        if r[6] < gap_best:  # false for a non-finite warm start: it is ignored
+            nu_best = vec6d(r[0], r[1], r[2], r[3], r[4], r[5])
+            gap_best = r[6]
+            obj_best = r[7]
+            if _certified(gap_best, obj_best, tol, wr):
+                done = 1
     used_ipm = int(0)
     if done == 0:
         used_ipm = 1

@@ -125,3 +125,123 @@ def test_torch_in_torch_out():
     ref = allocate(P, Nn, mask, w, device="cpu")
     assert isinstance(ref, np.ndarray)
     np.testing.assert_allclose(f.numpy(), ref, atol=1e-3)
+
+
+# ------------------------------------------------------------------ the tiled solver (one block per world)
+def _check_certified(f, info, P, Nn, mask, w, fp=None):
+    """Certified (status 0), feasible, info consistent with the forces, and as good as ProxSuite."""
+    assert (info.status == 0).all(), info.status
+    obj = objective(f, P, w)
+    np.testing.assert_allclose(info.objective, obj, rtol=1e-9, atol=1e-12)
+    assert (info.gap >= 0).all() and (info.gap <= 1e-9 * obj + 1e-14 * (1 + (w ** 2).sum(1))).all()
+    assert violation(f, Nn, mask).max() < 1e-9
+    assert (f[~mask] == 0.0).all()
+    if fp is not None:
+        op = objective(fp, P, w)
+        assert (obj <= op * (1 + 1e-6) + 1e-9).all(), (obj - op) / np.maximum(op, 1e-12)
+
+
+def test_tiled_solver_hard_instances_are_certified():
+    """Unreachable wrenches, every anchor active, degenerate geometry: all certified, at least as
+    good as ProxSuite at a tight tolerance."""
+    A = get_object("box").sample_anchors(256, 0)
+    rng = np.random.default_rng(11)
+    B = 10
+    P, Nn = np.tile(A.pos, (B, 1, 1)), np.tile(A.normal, (B, 1, 1))
+    mask = np.zeros((B, 256), bool)
+    w = np.zeros((B, 6))
+    bottom = np.isclose(A.normal[:, 1], -1.0)
+    mask[0], w[0] = bottom, [0.0, 30.0, 0.0, 0.0, 0.0, 0.0]  # pull: no push can do it
+    mask[1], w[1] = bottom, [40.0, -30.0, 10.0, 8.0, -6.0, 4.0]  # partly reachable, large torque
+    mask[2], w[2] = True, LIMITS * rng.uniform(-1, 1, 6)  # all 256 anchors active
+    mask[3], w[3] = True, LIMITS * 40.0 * rng.uniform(-1, 1, 6)  # beyond every anchor's fmax
+    mask[4, :6], w[4] = True, LIMITS * rng.uniform(-1, 1, 6)
+    P[4, :6] = P[4, 0]  # six anchors at one point: no torque authority
+    mask[5, :40], w[5] = True, LIMITS * rng.uniform(-1, 1, 6)
+    Nn[5, :40] = Nn[5, 0]  # one normal for all: a single cone
+    mask[6, :30], w[6] = True, LIMITS * rng.uniform(-1, 1, 6)
+    P[6, :30] = np.linspace(-0.05, 0.05, 30)[:, None] * np.array([1.0, 0.0, 0.0])  # colinear anchors
+    mask[7, :1], w[7] = True, [0.0, 0.0, 5.0, 0.0, 0.0, 0.0]  # one anchor
+    mask[8, rng.choice(256, 60, replace=False)], w[8] = True, 0.0  # zero wrench: zero field
+    mask[9, rng.choice(256, 100, replace=False)], w[9] = True, LIMITS * 1e-4 * rng.uniform(-1, 1, 6)  # tiny
+    Nn /= np.linalg.norm(Nn, axis=-1, keepdims=True)
+    f, info = WarpAllocator(B, 256, "cpu")(P, Nn, mask, w)
+    fp, ip = ProxSuiteAllocator(eps_abs=1e-10)(P, Nn, mask, w)
+    _check_certified(f, info, P, Nn, mask, w, fp)
+    np.testing.assert_allclose(f[0], 0.0, atol=1e-9)
+    np.testing.assert_allclose(f[8], 0.0, atol=1e-12)
+
+
+def test_tiled_solver_budget_exhausted_is_flagged_and_feasible():
+    P, Nn, mask, w = _instances("box", 8, 12)
+    f, info = WarpAllocator(8, 256, "cpu", max_iter=1, ipm_first=1, ipm_more=1, newton_steps=1)(P, Nn, mask, w)
+    assert (info.status == 1).any()
+    assert np.isfinite(f).all() and violation(f, Nn, mask).max() < 1e-9 and (f[~mask] == 0).all()
+    obj = objective(f, P, w)
+    np.testing.assert_allclose(info.objective, obj, rtol=1e-9, atol=1e-12)
+    fc, _ = WarpAllocator(8, 256, "cpu")(P, Nn, mask, w)
+    # the certificate still bounds the distance to the optimum
+    assert (obj - objective(fc, P, w) <= info.gap * (1 + 1e-9) + 1e-12).all()
+
+
+def test_tiled_warm_start_from_previous_dual_and_reset():
+    P, Nn, mask, w = _instances("laptop", 8, 4)
+    s = WarpAllocator(8, 256, "cpu")
+    _, i1 = s(P, Nn, mask, w)
+    assert (i1.status == 0).all() and (i1.iterations > 0).all()
+    rng = np.random.default_rng(0)
+    w2 = w * (1 + 0.05 * rng.normal(size=w.shape))
+    m2 = mask.copy()
+    m2[:, :3] = ~m2[:, :3]  # the contact map changes a little
+    f2, i2 = s(P, Nn, m2, w2, warm=True)
+    fc, ic = WarpAllocator(8, 256, "cpu")(P, Nn, m2, w2)
+    _check_certified(f2, i2, P, Nn, m2, w2)
+    o2, oc = objective(f2, P, w2), objective(fc, P, w2)
+    assert (np.abs(o2 - oc) <= 1e-8 * oc + 1e-12).all()
+    assert i2.iterations.sum() < ic.iterations.sum() and (i2.newton_steps <= 8).all()
+    # reset worlds start cold; a garbage warm start (NaN, huge) is harmless
+    s.reset_worlds(np.arange(8) < 2)
+    _, i3 = s(P, Nn, m2, w2, warm=True)
+    assert (i3.iterations[:2] > 0).all() and (i3.iterations[2:] == 0).all()
+    import warp as wp
+
+    from fold_warp.kernels import qp
+
+    nu = np.zeros((8, 6))
+    nu[:4] = np.nan
+    nu[4:] = 1e6
+    s.work["NU"].assign(wp.array(nu, dtype=qp.vec6d, device="cpu"))
+    s.work["WOK"].fill_(1)
+    f4, i4 = s(P, Nn, m2, w2, warm=True)
+    _check_certified(f4, i4, P, Nn, m2, w2)
+    np.testing.assert_allclose(objective(f4, P, w2), oc, rtol=1e-8, atol=1e-12)
+
+
+def test_tiled_multi_lane_blocks_match_one_lane():
+    """The cooperative path (lanes over slots, block reductions) on Warp's CPU fibers."""
+    import warp as wp
+
+    P, Nn, mask, w = _instances("ketchup", 6, 8)
+    f1, i1 = WarpAllocator(6, 256, "cpu")(P, Nn, mask, w)
+    old = wp.config.enable_cpu_blocks
+    wp.config.enable_cpu_blocks = True
+    try:
+        s = WarpAllocator(6, 256, "cpu", block_dim=16)
+        f16, i16 = s(P, Nn, mask, w)
+        f16w, i16w = s(P, Nn, mask, w * 1.02, warm=True)
+    finally:
+        wp.config.enable_cpu_blocks = old
+    np.testing.assert_allclose(f16, f1, atol=1e-6)
+    _check_certified(f16, i16, P, Nn, mask, w)
+    _check_certified(f16w, i16w, P, Nn, mask, w * 1.02)
+    assert (i16w.iterations == 0).all()
+
+
+def test_old_ipm_kernel_still_available():
+    P, Nn, mask, w = _instances("box", 4, 9)
+    f, info = WarpAllocator(4, 256, "cpu", method="ipm")(P, Nn, mask, w)
+    fn, _ = WarpAllocator(4, 256, "cpu")(P, Nn, mask, w)
+    o, on = objective(f, P, w), objective(fn, P, w)
+    assert (on <= o * (1 + 1e-6) + 1e-9).all()
+    with pytest.raises(AllocationError, match="method"):
+        WarpAllocator(4, 256, "cpu", method="admm")
