@@ -1,4 +1,9 @@
-"""Evaluation metrics against hand-computed trajectories; USD export re-opened with pxr."""
+"""Evaluation metrics against hand-computed trajectories; USD export re-opened with pxr; the
+evaluation of trained runs (replay row, hand tracking, the real first latent, one-line errors) and
+the report."""
+
+import json
+import re
 
 import numpy as np
 import pytest
@@ -113,3 +118,279 @@ def test_usd_export_reopens_with_prims_time_range_and_transforms(allegro_box, tm
     np.testing.assert_allclose(pts[1], anchors[0, 2, 0] + 0.01, atol=1e-5)
     with pytest.raises(Exception, match="not recorded"):
         export_rollout(m, bodies, xpos, xquat, tmp_path / "x.usda", 60.0, worlds=(5,))
+
+
+# ---------------------------------------------------------------- evaluation of trained runs
+# One tiny family of runs beside each other (imitator, encoder, residual, baseline), the evaluation
+# shortened to STEPS control steps of the clip (the protocol itself is unchanged).
+
+STEPS = 24
+EPISODES = 2
+
+
+@pytest.fixture(scope="module")
+def runs(synth_root, tmp_path_factory):
+    import torch
+
+    from fold_warp.field.encoder import FieldEncoder
+    from fold_warp.rl import TrainConfig, train
+
+    base = tmp_path_factory.mktemp("evalruns")
+    kw = dict(hand="xhand", task="ketchup-30-130-s01-use_01", root=str(synth_root), device="cpu",
+              overrides={"ppo.num_envs": 4, "ppo.horizon": 4, "ppo.minibatch": 16, "ppo.mini_epochs": 1,
+                         "ppo.hidden": [32, 32], "checkpoint_every": 1, "bc_warmstart_steps": 50})
+    train("imitator", TrainConfig(run_dir=str(base / "imitator"), epochs=1, **kw), progress=False)
+    torch.manual_seed(0)  # an untrained encoder: any fixed weights show whether the latent is the real one
+    (base / "encoder").mkdir()
+    enc = FieldEncoder(128, force_scale=10.0)
+    torch.save({"model": enc.state_dict(), "latent_dim": 128, "force_scale": 10.0}, base / "encoder" / "encoder.pt")
+    # 0 epochs: the residual policy as created, its output layer zero-initialised
+    train("residual", TrainConfig(run_dir=str(base / "residual"), epochs=0, **kw), progress=False)
+    train("baseline", TrainConfig(run_dir=str(base / "baseline"), epochs=0, **kw), progress=False)
+    return base, kw
+
+
+@pytest.fixture(scope="module")
+def evaluated(runs):
+    from fold_warp.eval.evaluate import evaluate
+
+    base, _ = runs
+    return {st: evaluate(base / st, episodes=EPISODES, device="cpu", steps=STEPS)
+            for st in ("imitator", "residual", "baseline")}
+
+
+def _residual_env(base, kw, n=EPISODES):
+    import yaml
+
+    from fold_warp.rl import TrainConfig
+    from fold_warp.rl.runner import _setup
+    from fold_warp.sim.env import EnvConfig, FoldEnv
+    from fold_warp.sim.voc import VOCCurriculum
+
+    preset = yaml.safe_load((base / "residual" / "config.yaml").read_text())["preset"]
+    scene, clip, ref = _setup(TrainConfig(run_dir=str(base / "residual"), **kw), "residual")
+    env = FoldEnv(scene, clip, ref, n, "cpu",
+                  EnvConfig(mode="residual", random_start=False, early_termination=False, field=True,
+                            terminate_on_overflow=False, auto_reset=False, field_config=dict(preset.get("field") or {}),
+                            **(preset.get("env") or {})),
+                  VOCCurriculum(clip.demo.T, enabled=False))
+    return env, clip
+
+
+def test_replay_row_is_the_imitators_mean_on_the_dynamic_object_at_zero_assistance(runs, evaluated):
+    import torch
+
+    from fold_warp.eval.metrics import HAND_KEYS, KEYS
+    from fold_warp.rl.runner import load_policy
+
+    base, kw = runs
+    res = evaluated["residual"]
+    rep = res["replay"]
+    assert rep["available"] and rep["method"] == "replay" and "inside the residual policy" in rep["source"]
+    # a direct rollout: the stage-1 imitator's deterministic mean on the native observation, residual
+    # mode (dynamic object, field on), VOC exactly zero, the start state's field computed first
+    imitator = load_policy(base / "imitator" / "checkpoints" / "policy.pt")
+    env, clip = _residual_env(base, kw)
+    assert float(env.kp_gain.abs().max()) == 0.0 and float(env.force_range.abs().max()) == 0.0
+    env.field.compute()
+    obs = env.observations()
+    native = obs.shape[1] - 128
+    pos, quat, alpha = [], [], []
+    for _ in range(STEPS):
+        with torch.no_grad():
+            obs, _, _, _ = env.step(imitator.mean_action(obs[:, :native]))
+        p, q, _, _, al, _ = env._object_state()
+        pos.append(p.numpy().copy())
+        quat.append(q.numpy().copy())
+        alpha.append(al.numpy().copy())
+    pos, quat, alpha = np.stack(pos, 1), np.stack(quat, 1), np.stack(alpha, 1)
+    sl = slice(1, STEPS + 1)
+    direct = [trajectory_metrics(pos[w], quat[w], alpha[w], clip.object_pos[sl], clip.object_quat[sl],
+                                 clip.articulation[sl]) for w in range(EPISODES)]
+    for k in ("sr", "pos_cm", "rot_deg", "joint_deg"):
+        assert rep["aggregate"][k] == pytest.approx(np.mean([d[k] for d in direct]), abs=1e-6), k
+    assert rep["aggregate"]["pos_cm"] > 0.01  # the object is dynamic: not the prescribed reference
+    # a residual policy whose output layer is still zero is exactly the replay
+    for k in KEYS + HAND_KEYS:
+        assert res["aggregate"][k] == rep["aggregate"][k], k
+    z = np.load(base / "residual" / "eval_frames.npz")
+    np.testing.assert_allclose(z["replay_pos_err_m"], z["pos_err_m"], atol=0)
+
+
+def test_baseline_replay_comes_from_the_sibling_imitator_or_says_there_is_none(runs, evaluated, tmp_path):
+    import shutil
+
+    from fold_warp.eval.evaluate import evaluate
+
+    base, _ = runs
+    rep = evaluated["baseline"]["replay"]
+    assert rep["available"] and rep["imitator"] == str(base / "imitator" / "checkpoints" / "policy.pt")
+    # the same imitator in the same environment: the residual run's replay, number for number
+    assert rep["aggregate"] == evaluated["residual"]["replay"]["aggregate"]
+    lone = tmp_path / "lone" / "baseline"
+    shutil.copytree(base / "baseline", lone)
+    res = evaluate(lone, episodes=1, device="cpu", steps=2)
+    assert res["replay"]["available"] is False and "imitator" in res["replay"]["reason"]
+    assert json.loads((lone / "eval.json").read_text())["replay"]["available"] is False
+
+
+def test_imitator_row_reports_hand_tracking(runs, evaluated):
+    import torch
+
+    from fold_warp.eval.evaluate import eval_env, rollout
+    from fold_warp.eval.metrics import HAND_KEYS
+    from fold_warp.rl import TrainConfig
+    from fold_warp.rl.runner import _setup
+
+    base, kw = runs
+    res = evaluated["imitator"]
+    assert "prescribed" in res["object"]
+    assert all(np.isfinite(res["aggregate"][k]) for k in HAND_KEYS)
+    assert res["replay"]["available"] and res["replay"]["source"] == "this run's policy"
+    assert res["replay"]["aggregate"] == evaluated["residual"]["replay"]["aggregate"]
+    # the reference actions replayed: zero commanded-target error, sub-centimetre tracking
+    scene, clip, ref = _setup(TrainConfig(run_dir=str(base / "imitator"), **kw), "imitator")
+    env = eval_env(scene, clip, ref, 1, "cpu", "imitator", {})
+    h = {k[5:]: v[0].mean() for k, v in rollout(env, lambda o: env.reference_action(), 20).items()
+         if k.startswith("hand_")}
+    assert h["joint_target_deg"] < 1e-3
+    assert h["joint_pos_deg"] < 2.0 and h["keypoint_cm"] < 1.0 and h["fingertip_cm"] < 1.0
+    assert h["wrist_pos_cm"] < 1.0 and h["wrist_rot_deg"] < 2.0
+    # the right wrist commanded 5 cm off (0.5 x 0.1 m per unit action): 2.5 cm mean over both hands
+    env = eval_env(scene, clip, ref, 1, "cpu", "imitator", {})
+    o = env.n_act[0]
+
+    def shifted(_):
+        a = env.reference_action()
+        a[:, o] = 0.5
+        return a
+
+    arr = rollout(env, shifted, 20)
+    assert arr["hand_wrist_pos_cm"][0, 10:].mean() == pytest.approx(2.5, abs=0.4)
+    assert arr["hand_joint_target_deg"][0].max() < 1e-3
+
+
+def test_first_observation_carries_the_real_latent(runs, monkeypatch, tmp_path):
+    import shutil
+
+    import torch
+    import warp as wp
+
+    import fold_warp.rl.runner as runner
+    from fold_warp.eval.evaluate import evaluate
+    from fold_warp.rl.runner import load_encoder
+
+    base, kw = runs
+    seen = []
+    load = runner.load_run_policy
+
+    def recording(run, device="cpu"):
+        p, path = load(run, device)
+        act = p.act
+
+        def rec(obs, deterministic=False):
+            seen.append(obs.clone())
+            return act(obs, deterministic)
+
+        p.act = rec
+        return p, path
+
+    monkeypatch.setattr(runner, "load_run_policy", recording)
+    for st in ("residual", "encoder"):  # a copy: the shared runs keep their full evaluation
+        shutil.copytree(base / st, tmp_path / st)
+    evaluate(tmp_path / "residual", episodes=EPISODES, device="cpu", steps=1, replay=False)
+    first = seen[0][:, -128:]
+    # the encoder applied to the field of the initial state
+    env, _ = _residual_env(base, kw)
+    enc = load_encoder(base / "encoder" / "encoder.pt")
+    ws, ff = env.field.warp_solver, env.field
+
+    def encode():
+        with torch.no_grad():
+            return enc(wp.to_torch(ws.pos).float(), wp.to_torch(ws.nrm).float(), wp.to_torch(ff.forces),
+                       wp.to_torch(ff.mask).bool(), env._part_tensor)
+
+    stale = encode()  # the field as a reset leaves it (never computed for this state)
+    env.field.compute()
+    want = encode()
+    assert float(first.abs().max()) > 1e-3 and float((want - stale).abs().max()) > 1e-3
+    torch.testing.assert_close(first, want, atol=1e-5, rtol=1e-5)
+
+
+def test_missing_encoder_is_a_one_line_error(runs, tmp_path, capsys):
+    import shutil
+
+    from fold_warp.cli import main
+    from fold_warp.errors import FoldError
+    from fold_warp.eval.evaluate import evaluate
+
+    base, _ = runs
+    run = tmp_path / "noenc" / "residual"
+    shutil.copytree(base / "residual", run)
+    with pytest.raises(FoldError, match=r"encoder\.pt.*fold-warp train encoder"):
+        evaluate(run, device="cpu", steps=1)
+    assert main(["evaluate", "--run-dir", str(run), "--device", "cpu"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and str(tmp_path / "noenc" / "encoder" / "encoder.pt") in err
+
+
+def test_observation_size_mismatch_is_a_one_line_error(runs, tmp_path, capsys):
+    import shutil
+
+    import yaml
+
+    from fold_warp.cli import main
+
+    base, _ = runs
+    run = tmp_path / "other" / "baseline"
+    shutil.copytree(base / "baseline", run)
+    shutil.copytree(base / "encoder", run.parent / "encoder")
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    cfg["preset"]["append_field_latent"] = True  # the environment now appends the 128-d latent
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg))
+    assert main(["evaluate", "--run-dir", str(run), "--device", "cpu"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err
+    a, b = map(int, re.search(r"takes (\d+) observations.* gives (\d+)", err).groups())
+    assert b == a + 128 and "hand" in err and "preset" in err
+
+
+def test_report_has_one_replay_row_per_cell_and_hand_tracking_for_the_imitator(runs, evaluated, tmp_path, capsys):
+    import csv
+
+    from fold_warp.cli import main
+    from fold_warp.errors import FoldError
+    from fold_warp.eval.report import report
+
+    base, _ = runs
+    res = report([base / "imitator", base / "residual", base / "baseline"], tmp_path / "rep")
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert res["notes"] == []  # every run has its replay, and they agree
+    obj = md.split("## Object tracking per hand and task")[1].split("## Macro")[0]
+    rows = [ln for ln in obj.splitlines() if ln.startswith("| ") and "method" not in ln]
+    assert [r.split(" | ")[0] for r in rows] == ["| replay", "| baseline", "| residual"]  # no imitator row here
+    rep = evaluated["residual"]["replay"]["aggregate"]
+    assert f"{rep['sr']:.3f} | {rep['pos_cm']:.3f}" in rows[0]
+    for row, st in ((rows[1], "baseline"), (rows[2], "residual")):
+        a = evaluated[st]["aggregate"]
+        assert f"| {a['sr']:.3f} | {a['pos_cm']:.3f} | {a['rot_deg']:.3f} |" in row
+    hand = md.split("## Hand tracking")[1]
+    imi = [ln for ln in hand.splitlines() if ln.startswith("| imitator")]
+    assert len(imi) == 1 and f"{evaluated['imitator']['aggregate']['keypoint_cm']:.3f}" in imi[0]
+    with open(tmp_path / "rep" / "metrics.csv") as f:
+        table = list(csv.DictReader(f))
+    cell = [r for r in table if r["task"] != "all"]
+    assert sorted(r["method"] for r in cell) == ["baseline", "imitator", "replay", "residual"]
+    r = next(r for r in cell if r["method"] == "replay")
+    assert float(r["sr"]) == pytest.approx(rep["sr"]) and float(r["wrist_pos_cm"]) == pytest.approx(rep["wrist_pos_cm"])
+    r = next(r for r in cell if r["method"] == "imitator")
+    assert r["sr"] == "" and float(r["keypoint_cm"]) == pytest.approx(evaluated["imitator"]["aggregate"]["keypoint_cm"])
+    assert res["aggregate"]["overall"]["replay"]["sr"] == pytest.approx(rep["sr"])
+    # an unwritable --out: one line
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(FoldError, match="cannot write"):
+        report([base / "residual"], blocker / "rep")
+    assert main(["report", "--runs", str(base / "residual"), "--out", str(blocker)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: report --out") and "\n" not in err

@@ -1,8 +1,16 @@
 """Zero-assistance evaluation of a trained run (paper App. "Zero-Assistance Evaluation").
 
 VOC gains and force range exactly 0, deterministic actions, no randomisation (start at the clip's
-first frame, no early termination), the run's own clip/reference/initial state. Writes
-``eval.json`` (per-rollout and aggregate metrics) and ``eval_frames.npz`` (per-frame errors and
+first frame, no early termination), the run's own clip/reference/initial state. The first action
+already sees the start state's real field and latent. Beside the run's own policy, every evaluation
+rolls out the **replay**: the frozen stage-1 imitator's deterministic actions with a dynamic object,
+zero residual and zero assistance (residual mode, field on, VOC off) — the residual policy with its
+residual output forced to zero — so every table shows what learning added. Its imitator is the one a
+residual policy wraps, the run itself for an imitator run, and the sibling run
+``<run>/../imitator`` for a baseline (``eval.json`` says when there is none).
+
+Writes ``eval.json`` (per-rollout and aggregate metrics: object tracking and hand tracking, and the
+``replay``) and ``eval_frames.npz`` (per-frame errors, the replay's with a ``replay_`` prefix, and
 the recorded rollout: object and reference poses, every body's pose, the field), the input of
 `fold-warp report` and `fold-warp export-usd`.
 """
@@ -14,8 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from fold_warp.eval.metrics import add_auc, frame_errors, sample_part_points, trajectory_metrics
+from fold_warp.errors import FoldError
+from fold_warp.eval.metrics import (HAND_KEYS, KEYS, add_auc, frame_errors, hand_frame_errors, hand_tracking_metrics,
+                                    sample_part_points, trajectory_metrics)
 from fold_warp.geometry import quat_to_mat
+
+LATENT_DIM = 128
+REPLAY_ENV = ("residual mode: dynamic object, field on, zero residual, VOC gains and force range exactly 0, "
+              "deterministic")
 
 
 def _run_config(run: Path) -> dict:
@@ -29,82 +43,243 @@ def _run_config(run: Path) -> dict:
     return yaml.safe_load(p.read_text())
 
 
-def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field: bool = True) -> dict:
-    import torch
-
-    from fold_warp.rl.runner import TrainConfig, _setup, load_encoder, load_run_policy
+def eval_env(scene, clip, ref, episodes: int, device, mode: str, preset: dict, seed: int = 0,
+             latent_in_obs: bool | None = None):
+    """The zero-assistance evaluation environment of a run (`mode` imitator/residual/baseline): start
+    at frame 0, no early termination or auto-reset, the VOC disabled (gains and force range exactly
+    0), the run preset's field and env settings."""
     from fold_warp.sim.env import EnvConfig, FoldEnv
     from fold_warp.sim.voc import VOCCurriculum
 
-    run = Path(run_dir)
-    cfg = _run_config(run)
-    stage = cfg["stage"]
-    tc = TrainConfig(**{k: v for k, v in cfg["train"].items()})
-    if device is not None:
-        tc.device = device
-    scene, clip, ref = _setup(tc, stage)
-    mode = {"imitator": "imitator", "baseline": "baseline"}.get(stage, "residual")
-    chord = bool(cfg["preset"].get("append_field_latent", False)) and stage == "baseline"
-    env = FoldEnv(scene, clip, ref, episodes, tc.device,
-                  EnvConfig(mode=mode, random_start=False, early_termination=False, field=mode != "imitator",
-                            terminate_on_overflow=False, auto_reset=False,
-                            latent_in_obs=True if chord else None, seed=tc.seed),
-                  VOCCurriculum(clip.demo.T, enabled=False))
-    policy, ppath = load_run_policy(run, env.tdev)
-    if mode == "residual" and getattr(policy, "use_latent", False) or chord:
-        enc = Path(tc.encoder_run) if tc.encoder_run else run.parent / "encoder"
-        if (enc / "encoder.pt").exists():
-            from fold_warp.field.encoder import field_latent_fn
+    cfg = EnvConfig(mode=mode, random_start=False, early_termination=False, field=mode != "imitator",
+                    terminate_on_overflow=False, auto_reset=False, latent_in_obs=latent_in_obs, seed=seed,
+                    field_config=dict(preset.get("field") or {}), **(preset.get("env") or {}))
+    env = FoldEnv(scene, clip, ref, episodes, device, cfg, VOCCurriculum(clip.demo.T, enabled=False))
+    if float(env.kp_gain.abs().max()) or float(env.kv_gain.abs().max()) or float(env.force_range.abs().max()):
+        raise FoldError("evaluation: the VOC is not exactly zero (gains or force range); the protocol needs "
+                        "zero assistance")
+    return env
 
-            env.latent_fn = field_latent_fn(load_encoder(enc / "encoder.pt", env.tdev))
+
+def initial_observations(env):
+    """The observations of the current state with its real field and latent (a reset leaves the
+    field of the previous state and the latent at zero): what the first action must see."""
+    if hasattr(env, "refresh_latent"):
+        return env.refresh_latent()
     import warp as wp
 
-    T = clip.n_steps
-    rec = {k: [] for k in ("pos", "quat", "alpha", "contact", "xpos", "xquat", "anchors", "forces", "mask")}
-    obs = env.observations()
-    for _ in range(T - 1):
-        with torch.no_grad():
-            a = policy.act(obs, deterministic=True)
-        obs, _, _, info = env.step(a)
-        pos, quat, _, _, al, _ = env._object_state()
-        # copies: on the CPU these tensors are views of the simulator's state
-        rec["pos"].append(pos.cpu().numpy().copy())
-        rec["quat"].append(quat.cpu().numpy().copy())
-        rec["alpha"].append(al.cpu().numpy().copy())
-        rec["contact"].append(info["contact_reward"].cpu().numpy().copy())
-        rec["xpos"].append(env.sim.torch_view("xpos").cpu().numpy().copy())
-        rec["xquat"].append(env.sim.torch_view("xquat").cpu().numpy().copy())
-        if record_field and env.field is not None:
-            rec["anchors"].append(wp.to_torch(env.field.world_pos).cpu().numpy().copy())
-            f = wp.to_torch(env.field.forces).cpu().numpy().copy()
-            R = quat_to_mat(quat.cpu().numpy())
-            rec["forces"].append(np.einsum("wij,wnj->wni", R, f))  # object frame -> world
-            rec["mask"].append(wp.to_torch(env.field.mask).cpu().numpy().astype(bool))
-    arr = {k: np.stack(v, 1) for k, v in rec.items() if v}  # (W, T-1, ...)
-    ref_idx = np.arange(1, T)  # post-action samples against the reference at the same step
-    parts = sample_part_points(scene.obj, 300, 0)
+    with wp.ScopedDevice(env.device):
+        if env.field is not None:
+            env.field.compute()
+            if env.latent_fn is not None:
+                env.latent = env.latent_fn(env)
+        return env.observations()
+
+
+def hand_errors(env) -> dict:
+    """Per-world hand-tracking errors (`metrics.hand_frame_errors`) of the env's current state
+    against the reference at its current step."""
+    import torch
+
+    tt = env.t.long().clamp(max=env.T - 1)
+    kp, tips, wpos, wquat = env._hand_state()
+    ctrl, q = env.views["ctrl"], env.views["qpos"]
+    fingers = torch.cat([ctrl[:, fa] for fa in env.finger_act], 1)
+    n = lambda x: x.detach().cpu().numpy()  # noqa: E731
+    return hand_frame_errors(n(fingers), n(env.r_finger_ctrl[tt]), n(q[:, env.finger_act_qpos]),
+                             n(env.r_qpos[tt][:, env.finger_act_qpos]), n(kp), n(env.r_kp[tt]), n(env.kp_valid),
+                             n(tips), n(env.r_tips[tt]), n(wpos), n(env.r_wrist_pos[tt]), n(wquat),
+                             n(env.r_wrist_quat[tt]))
+
+
+def rollout(env, act, steps: int, record_field: bool = True, record_bodies: bool = True) -> dict:
+    """`steps` control steps from the env's current state with actions `act(obs)` (no gradients),
+    every launch on the env's device. Returns (W, steps, ...) numpy arrays: object `pos`, `quat`,
+    `alpha`, the `contact` reward, every body's `xpos`/`xquat` (`record_bodies`), the field's
+    `anchors`/`forces` (world frame)/`mask` (`record_field`), and the hand-tracking errors `hand_<key>`."""
+    import torch
+    import warp as wp
+
+    rec = {}
+
+    def put(k, x):
+        rec.setdefault(k, []).append(x)
+
+    with wp.ScopedDevice(env.device):
+        obs = initial_observations(env)
+        for _ in range(steps):
+            with torch.no_grad():
+                a = act(obs)
+            obs, _, _, info = env.step(a)
+            pos, quat, _, _, al, _ = env._object_state()
+            # copies: on the CPU these tensors are views of the simulator's state
+            put("pos", pos.cpu().numpy().copy())
+            put("quat", quat.cpu().numpy().copy())
+            put("alpha", al.cpu().numpy().copy())
+            put("contact", info["contact_reward"].cpu().numpy().copy())
+            for k, v in hand_errors(env).items():
+                put(f"hand_{k}", v)
+            if record_bodies:
+                put("xpos", env.sim.torch_view("xpos").cpu().numpy().copy())
+                put("xquat", env.sim.torch_view("xquat").cpu().numpy().copy())
+            if record_field and env.field is not None:
+                put("anchors", wp.to_torch(env.field.world_pos).cpu().numpy().copy())
+                f = wp.to_torch(env.field.forces).cpu().numpy().copy()
+                R = quat_to_mat(quat.cpu().numpy())
+                put("forces", np.einsum("wij,wnj->wni", R, f))  # object frame -> world
+                put("mask", wp.to_torch(env.field.mask).cpu().numpy().astype(bool))
+    return {k: np.stack(v, 1) for k, v in rec.items()}
+
+
+def score(arr: dict, clip, parts: dict) -> tuple[list, dict, dict]:
+    """Per-rollout metrics (object tracking, `contact_mean`, `add_auc`, hand tracking), their
+    aggregate, and the per-frame object errors, from `rollout`'s arrays (post-action frames 1..n
+    against the reference at the same step)."""
+    n = arr["pos"].shape[1]
+    ref_idx = np.arange(1, n + 1)
+    rp, rq, ra = clip.object_pos[ref_idx], clip.object_quat[ref_idx], clip.articulation[ref_idx]
     rollouts, frames = [], {"pos_err_m": [], "rot_err_deg": [], "joint_err_deg": []}
-    for w in range(episodes):
-        m = trajectory_metrics(arr["pos"][w], arr["quat"][w], arr["alpha"][w], clip.object_pos[ref_idx],
-                               clip.object_quat[ref_idx], clip.articulation[ref_idx])
+    for w in range(arr["pos"].shape[0]):
+        m = trajectory_metrics(arr["pos"][w], arr["quat"][w], arr["alpha"][w], rp, rq, ra)
         m["contact_mean"] = float(arr["contact"][w].mean())
-        m["add_auc"] = add_auc(parts, arr["pos"][w], arr["quat"][w], arr["alpha"][w], clip.object_pos[ref_idx],
-                               clip.object_quat[ref_idx], clip.articulation[ref_idx])
-        e = frame_errors(arr["pos"][w], arr["quat"][w], arr["alpha"][w], clip.object_pos[ref_idx],
-                         clip.object_quat[ref_idx], clip.articulation[ref_idx])
+        m["add_auc"] = add_auc(parts, arr["pos"][w], arr["quat"][w], arr["alpha"][w], rp, rq, ra)
+        m.update(hand_tracking_metrics({k: arr[f"hand_{k}"][w] for k in HAND_KEYS}))
+        e = frame_errors(arr["pos"][w], arr["quat"][w], arr["alpha"][w], rp, rq, ra)
         frames["pos_err_m"].append(e["pos_m"])
         frames["rot_err_deg"].append(e["rot_deg"])
         frames["joint_err_deg"].append(e["joint_deg"])
         rollouts.append(m)
-    keys = ("sr", "pos_cm", "rot_deg", "joint_deg", "contact_mean")
-    agg = {k: float(np.mean([r[k] for r in rollouts])) for k in keys}
+    agg = {k: float(np.mean([r[k] for r in rollouts])) for k in KEYS + HAND_KEYS}
     agg["diverged"] = any(r["diverged"] for r in rollouts)
-    agg.update({f"sim_{k}": v for k, v in env.sim.health().items() if k in ("nan_worlds", "overflow_worlds")})
+    return rollouts, agg, {k: np.stack(v) for k, v in frames.items()}
+
+
+def policy_obs_dim(policy) -> int:
+    """The observation size a loaded policy takes (a residual policy: native + latent columns)."""
+    from fold_warp.rl.policies import ResidualPolicy
+
+    if isinstance(policy, ResidualPolicy):
+        return int(policy.native_dim + policy.latent_dim)
+    return int(policy.norm.mean.shape[0])
+
+
+def _mismatch(what, n_pol, n_env, mode, tc, preset_name) -> str:
+    return (f"{what} takes {n_pol} observations, but the {mode} evaluation environment gives {n_env} (hand "
+            f"{tc.hand}, task {tc.task}, preset {preset_name}): it was probably trained for a different hand, task "
+            f"or preset (or with another observation layout) than its run's config.yaml says")
+
+
+def _encoder(run: Path, tc, stage: str, device):
+    from fold_warp.rl.runner import load_encoder
+
+    enc = Path(tc.encoder_run) if tc.encoder_run else run.parent / "encoder"
+    path = enc / "encoder.pt"
+    if not path.exists():
+        raise FoldError(f"{run}: the {stage} policy reads the field latent, but the field encoder {path} does not "
+                        f"exist (the `encoder` stage writes it: fold-warp train encoder --hand {tc.hand} --task "
+                        f"{tc.task} --root {tc.root} --run-dir {enc}; or set encoder_run)")
+    return load_encoder(path, device)
+
+
+def _replay_imitator(run: Path, stage: str, policy, ppath, device):
+    """(imitator ActorCritic, its file, where it came from) or (None, None, why there is none)."""
+    from fold_warp.rl.policies import ResidualPolicy
+    from fold_warp.rl.runner import load_policy
+
+    if isinstance(policy, ResidualPolicy):
+        return policy.imitator, ppath, "the frozen imitator inside the residual policy"
+    if stage == "imitator":
+        return policy, ppath, "this run's policy"
+    sib = run.parent / "imitator" / "checkpoints" / "policy.pt"
+    if not sib.exists():
+        return None, None, (f"no imitator run beside this {stage} run ({sib} does not exist); train one there "
+                            f"(fold-warp train imitator --run-dir {sib.parent.parent} ...) for the replay row")
+    return load_policy(sib, device), sib, "the sibling imitator run"
+
+
+def replay_actions(imitator, native_dim: int):
+    """The replay's actions: the imitator's deterministic mean on the native observation part,
+    clipped like the residual composition (= a residual policy whose residual output is zero)."""
+    import torch
+
+    def act(obs):
+        return torch.clamp(imitator.mean_action(obs[:, :native_dim]), -1.0, 1.0)
+
+    return act
+
+
+def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field: bool = True,
+             steps: int | None = None, replay: bool = True) -> dict:
+    """Evaluate a run (and its replay row, `replay=True`) at zero assistance; writes eval.json and
+    eval_frames.npz. `steps`: control steps (None: the whole clip, the paper's protocol; fewer only
+    for quick checks)."""
+    import warp as wp
+
+    from fold_warp.field.encoder import field_latent_fn
+    from fold_warp.rl.policies import ResidualPolicy
+    from fold_warp.rl.runner import TrainConfig, _setup, load_run_policy
+    from fold_warp.sim.batch import resolve_device
+
+    run = Path(run_dir)
+    cfg = _run_config(run)
+    stage = cfg["stage"]
+    preset = cfg.get("preset") or {}
+    tc = TrainConfig(**{k: v for k, v in cfg["train"].items()})
+    if device is not None:
+        tc.device = device
+    dev = resolve_device(tc.device)
+    scene, clip, ref = _setup(tc, stage)
+    mode = {"imitator": "imitator", "baseline": "baseline"}.get(stage, "residual")
+    chord = bool(preset.get("append_field_latent", False)) and stage == "baseline"
+    T = clip.n_steps
+    n = T - 1 if steps is None else max(1, min(int(steps), T - 1))
+    parts = sample_part_points(scene.obj, 300, 0)
+    with wp.ScopedDevice(dev):  # every Warp / MuJoCo-Warp launch on the device that owns the arrays
+        env = eval_env(scene, clip, ref, episodes, dev, mode, preset, tc.seed, True if chord else None)
+        policy, ppath = load_run_policy(run, env.tdev)
+        n_env, n_pol = env.obs_dim, policy_obs_dim(policy)
+        if n_pol != n_env:
+            raise FoldError(f"{ppath}: " + _mismatch("the policy", n_pol, n_env, mode, tc, tc.preset))
+        if chord or isinstance(policy, ResidualPolicy) and policy.use_latent:
+            env.latent_fn = field_latent_fn(_encoder(run, tc, stage, env.tdev))
+        arr = rollout(env, lambda o: policy.act(o, deterministic=True), n, record_field)
+        health = env.sim.health()
+        rollouts, agg, frames = score(arr, clip, parts)
+        rep, rep_frames = None, {}
+        if replay:
+            rep, rep_frames = _replay(run, stage, policy, ppath, tc, scene, clip, ref, episodes, dev, preset, n, parts)
+    agg.update({f"sim_{k}": v for k, v in health.items() if k in ("nan_worlds", "overflow_worlds")})
     out = {"run": str(run), "method": stage, "hand": tc.hand, "task": clip.task.name, "policy": str(ppath),
            "episodes": episodes, "voc": "off (gains and force range exactly 0)", "deterministic": True,
-           "rollouts": rollouts, "aggregate": agg, "frames": T - 1, "rate_hz": clip.rate_hz}
+           "rollouts": rollouts, "aggregate": agg, "frames": n, "rate_hz": clip.rate_hz}
+    if stage == "imitator":
+        out["object"] = ("prescribed: the object follows the reference, so the object metrics are zero by "
+                         "construction; this row's result is the hand tracking (" + ", ".join(HAND_KEYS) + ")")
+    if rep is not None:
+        out["replay"] = rep
     (run / "eval.json").write_text(json.dumps(out, indent=2))
-    np.savez_compressed(run / "eval_frames.npz", **{k: np.stack(v) for k, v in frames.items()},
+    ref_idx = np.arange(1, n + 1)
+    np.savez_compressed(run / "eval_frames.npz", **frames, **{f"replay_{k}": v for k, v in rep_frames.items()},
                         ref_pos=clip.object_pos[ref_idx], ref_quat=clip.object_quat[ref_idx],
                         ref_alpha=clip.articulation[ref_idx], rate_hz=clip.rate_hz, **arr)
     return out
+
+
+def _replay(run, stage, policy, ppath, tc, scene, clip, ref, episodes, dev, preset, n, parts):
+    """The replay row: (eval.json's `replay` dict, its per-frame errors)."""
+    imitator, ipath, source = _replay_imitator(run, stage, policy, ppath, dev)
+    if imitator is None:
+        return {"method": "replay", "available": False, "reason": source}, {}
+    env = eval_env(scene, clip, ref, episodes, dev, "residual", preset, tc.seed)
+    native = env.obs_dim - LATENT_DIM
+    n_imi = int(imitator.norm.mean.shape[0])
+    if n_imi != native:
+        why = _mismatch(f"the imitator {ipath}", n_imi, native, "residual (native part)", tc, tc.preset)
+        if source == "the sibling imitator run":  # not this run's own policy: say so, do not fail
+            return {"method": "replay", "available": False, "imitator": str(ipath), "reason": why}, {}
+        raise FoldError(why)
+    arr = rollout(env, replay_actions(imitator, native), n, record_field=False, record_bodies=False)
+    rollouts, agg, frames = score(arr, clip, parts)
+    agg.update({f"sim_{k}": v for k, v in env.sim.health().items() if k in ("nan_worlds", "overflow_worlds")})
+    return {"method": "replay", "available": True, "imitator": str(ipath), "source": source, "env": REPLAY_ENV,
+            "rollouts": rollouts, "aggregate": agg}, frames

@@ -5,7 +5,9 @@ exceeds 0.15 m or the root-rotation error exceeds 40 deg; mean root-position (cm
 root-rotation (deg) and articulation (deg) errors over the whole trajectory, including frames after
 a violation. ADD-AUC (DexMachina): per part, the mean distance between object vertices (sampled
 with a fixed seed) at the actual and the reference pose, accuracy below thresholds 0.01..0.09 m,
-averaged over the thresholds.
+averaged over the thresholds. Hand tracking (`hand_frame_errors`, the stage-1 imitator's own result,
+its object being prescribed): finger joint target / position errors, keypoint and fingertip
+distances, wrist position and rotation errors against the retargeted reference.
 """
 
 from __future__ import annotations
@@ -86,24 +88,59 @@ def sample_part_points(obj, n: int = 500, seed: int = 0) -> dict:
 
 
 KEYS = ("sr", "pos_cm", "rot_deg", "joint_deg", "contact_mean")
+# hand tracking against the retargeted reference (the stage-1 imitator's own result: its object is
+# prescribed, so the object metrics above are zero by construction there)
+HAND_KEYS = ("joint_target_deg", "joint_pos_deg", "keypoint_cm", "fingertip_cm", "wrist_pos_cm", "wrist_rot_deg")
 
 
-def aggregate(cells: list) -> dict:
-    """Macro-averages: `cells` are dicts with hand, task, method and metric keys. A (hand, task)
+def hand_frame_errors(ctrl, ref_ctrl, jpos, ref_jpos, kp, ref_kp, kp_valid, tips, ref_tips, wpos, ref_wpos, wquat,
+                      ref_wquat) -> dict:
+    """Hand-tracking errors of one frame for every world (leading axis W), each (W,):
+
+    `joint_target_deg`: mean |commanded finger target - reference| over the actuated finger joints
+    (hinges, rad in, degrees out); `joint_pos_deg`: the same for the achieved joint positions;
+    `keypoint_cm`: mean distance of the valid keypoints (`kp_valid` (2, K)) to the reference's;
+    `fingertip_cm`: mean fingertip distance; `wrist_pos_cm` / `wrist_rot_deg`: palm position distance
+    and geodesic angle, mean over both hands. Shapes: ctrl/jpos (W, J); kp (W, 2, K, 3); tips
+    (W, 2, F, 3); wpos (W, 2, 3); wquat (W, 2, 4) w, x, y, z; the references alike (or broadcastable)."""
+    f = lambda x: np.asarray(x, np.float64)  # noqa: E731
+    W = f(ctrl).shape[0]
+    kd = np.linalg.norm(f(kp) - f(ref_kp), axis=-1)  # (W, 2, K)
+    valid = np.broadcast_to(np.asarray(kp_valid, bool), kd.shape)
+    nk = valid.reshape(W, -1).sum(-1)
+    return {"joint_target_deg": np.degrees(np.abs(f(ctrl) - f(ref_ctrl))).mean(-1),
+            "joint_pos_deg": np.degrees(np.abs(f(jpos) - f(ref_jpos))).mean(-1),
+            "keypoint_cm": 100.0 * np.where(valid, kd, 0.0).reshape(W, -1).sum(-1) / np.maximum(nk, 1),
+            "fingertip_cm": 100.0 * np.linalg.norm(f(tips) - f(ref_tips), axis=-1).reshape(W, -1).mean(-1),
+            "wrist_pos_cm": 100.0 * np.linalg.norm(f(wpos) - f(ref_wpos), axis=-1).mean(-1),
+            "wrist_rot_deg": _geodesic_deg(wquat, ref_wquat).reshape(W, -1).mean(-1)}
+
+
+def hand_tracking_metrics(frames: dict) -> dict:
+    """One rollout: the mean over its frames of each `hand_frame_errors` key ((T,) arrays in)."""
+    return {k: float(np.nanmean(frames[k])) for k in HAND_KEYS}
+
+
+def aggregate(cells: list, keys=KEYS) -> dict:
+    """Macro-averages of `keys`: `cells` are dicts with hand, task, method and metric keys. A (hand, task)
     cell diverged for any method is excluded for every method and listed."""
     diverged = sorted({(c["hand"], c["task"]) for c in cells if c.get("diverged")})
     kept = [c for c in cells if (c["hand"], c["task"]) not in diverged]
     methods = sorted({c["method"] for c in cells})
     hands = sorted({c["hand"] for c in cells})
     per_hand, overall = {}, {}
+
+    def mean(cs):
+        return {k: float(np.mean([c[k] for c in cs if k in c])) for k in keys if any(k in c for c in cs)}
+
     for m in methods:
         per_hand[m] = {}
         for h in hands:
             cs = [c for c in kept if c["method"] == m and c["hand"] == h]
             if cs:
-                per_hand[m][h] = {k: float(np.mean([c[k] for c in cs if k in c])) for k in KEYS if any(k in c for c in cs)}
+                per_hand[m][h] = mean(cs)
         cs = [c for c in kept if c["method"] == m]
         if cs:
-            overall[m] = {k: float(np.mean([c[k] for c in cs if k in c])) for k in KEYS if any(k in c for c in cs)}
+            overall[m] = mean(cs)
     return {"per_hand": per_hand, "overall": overall, "excluded_diverged": [list(d) for d in diverged],
             "n_cells": len(kept)}

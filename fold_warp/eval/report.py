@@ -9,10 +9,12 @@ from pathlib import Path
 import numpy as np
 
 from fold_warp.errors import FoldError
-from fold_warp.eval.metrics import KEYS, POS_THRESH, ROT_THRESH_DEG, aggregate
+from fold_warp.eval.metrics import HAND_KEYS, KEYS, POS_THRESH, ROT_THRESH_DEG, aggregate
 
 LABELS = {"sr": "SR", "pos_cm": "Pos. (cm)", "rot_deg": "Rot. (deg)", "joint_deg": "Joint (deg)",
-          "contact_mean": "Contact Mean"}
+          "contact_mean": "Contact Mean", "joint_target_deg": "Joint target (deg)", "joint_pos_deg": "Joint pos. (deg)",
+          "keypoint_cm": "Keypoint (cm)", "fingertip_cm": "Fingertip (cm)", "wrist_pos_cm": "Wrist pos. (cm)",
+          "wrist_rot_deg": "Wrist rot. (deg)"}
 
 
 def _load(run: Path) -> dict:
@@ -22,6 +24,95 @@ def _load(run: Path) -> dict:
     return json.loads(p.read_text())
 
 
+def _writable(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".report_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise FoldError(f"report --out {out}: cannot write there ({e.strerror or e}); choose a writable "
+                        "folder") from None
+
+
+def _order(method: str):
+    return (method != "replay", method)  # the replay first: every other row is read against it
+
+
+def collect_cells(evals) -> tuple[list, list, list, dict]:
+    """(object-tracking cells, hand-tracking cells, notes, replays by (hand, task)) from loaded
+    evaluations. Stage-1 imitator rows (object prescribed: object metrics zero by construction)
+    give hand-tracking cells only; every evaluation's `replay` gives one `replay` cell per
+    (hand, task) (the first; a differing later one is noted)."""
+    obj, hand, notes, replays = [], [], [], {}
+
+    def cell(method, e, a):
+        return {"hand": e["hand"], "task": e["task"], "method": method, "diverged": bool(a.get("diverged", False))}
+
+    for run, e in evals:
+        a = e["aggregate"]
+        if e["method"] != "imitator":
+            obj.append({**cell(e["method"], e, a), **{k: a[k] for k in KEYS if k in a}})
+        if any(k in a for k in HAND_KEYS):
+            hand.append({**cell(e["method"], e, a), **{k: a[k] for k in HAND_KEYS if k in a}})
+        r = e.get("replay")
+        if r is None:
+            notes.append(f"{run}: no replay row (evaluated before the replay existed; rerun "
+                         f"`fold-warp evaluate --run-dir {run}`)")
+            continue
+        if not r.get("available", False):
+            notes.append(f"{run}: no replay row: {r.get('reason', 'unavailable')}")
+            continue
+        key = (e["hand"], e["task"])
+        if key in replays:
+            prun, prev = replays[key]
+            if any(prev["aggregate"].get(k) != r["aggregate"].get(k) for k in KEYS):
+                notes.append(f"{e['hand']}/{e['task']}: the replay of {run} (imitator {r.get('imitator')}) differs "
+                             f"from that of {prun} (imitator {prev.get('imitator')}); the tables show the latter")
+            continue
+        replays[key] = (run, r)
+        ra = r["aggregate"]
+        obj.append({**cell("replay", e, ra), **{k: ra[k] for k in KEYS if k in ra}})
+        hand.append({**cell("replay", e, ra), **{k: ra[k] for k in HAND_KEYS if k in ra}})
+    return obj, hand, notes, replays
+
+
+def _per_cell(cells, keys) -> list:
+    """One row per (method, hand, task): the mean over that cell's runs."""
+    groups = {}
+    for c in cells:
+        groups.setdefault((c["method"], c["hand"], c["task"]), []).append(c)
+    rows = []
+    for (m, h, t) in sorted(groups, key=lambda g: (g[1], g[2], _order(g[0]))):
+        cs = groups[(m, h, t)]
+        v = {k: float(np.mean([c[k] for c in cs if k in c])) for k in keys if any(k in c for c in cs)}
+        rows.append({"method": m, "hand": h, "task": t, "diverged": any(c["diverged"] for c in cs), **v})
+    return rows
+
+
+def _fmt(v) -> str:
+    return "" if v is None or (isinstance(v, float) and np.isnan(v)) else f"{v:.3f}"
+
+
+def _table(rows, cols, keys) -> list:
+    head = [{"task_label": "task"}.get(c, c) for c in cols]
+    lines = ["| " + " | ".join(head + [LABELS[k] for k in keys]) + " |", "|" + "---|" * (len(cols) + len(keys))]
+    for r in rows:
+        lines.append("| " + " | ".join([str(r[c]) for c in cols] + [_fmt(r.get(k)) for k in keys]) + " |")
+    return lines
+
+
+def _macro_rows(agg, keys) -> list:
+    rows = []
+    for m in sorted(agg["overall"], key=_order):
+        hands = sorted(agg["per_hand"].get(m, {}))
+        for h in hands + ["all"]:
+            v = agg["overall"].get(m) if h == "all" else agg["per_hand"][m].get(h)
+            if v:
+                rows.append({"method": m, "hand": h, **{k: v.get(k, float("nan")) for k in keys}})
+    return rows
+
+
 def report(runs, out) -> dict:
     import matplotlib
 
@@ -29,46 +120,74 @@ def report(runs, out) -> dict:
     import matplotlib.pyplot as plt
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     evals = [(Path(r), _load(Path(r))) for r in runs]
-    cells = [{"hand": e["hand"], "task": e["task"], "method": e["method"], "diverged": e["aggregate"]["diverged"],
-              **{k: e["aggregate"][k] for k in KEYS}} for _, e in evals]
+    _writable(out)
+    cells, hand_cells, notes, replays = collect_cells(evals)
     agg = aggregate(cells)
-    methods = sorted(agg["overall"])
+    hagg = aggregate(hand_cells, HAND_KEYS)
+    methods = sorted(agg["overall"], key=_order)
     hands = sorted({c["hand"] for c in cells})
-    # tables: methods x hands (per-hand macro averages) and the overall macro average
-    lines = ["| method | hand | " + " | ".join(LABELS[k] for k in KEYS) + " |", "|---|---|" + "---|" * len(KEYS)]
-    rows = []
-    for m in methods:
-        for h in hands + ["all"]:
-            v = agg["overall"].get(m) if h == "all" else agg["per_hand"][m].get(h)
-            if not v:
-                continue
-            rows.append([m, h] + [v.get(k, float("nan")) for k in KEYS])
-            lines.append(f"| {m} | {h} | " + " | ".join(f"{v.get(k, float('nan')):.3f}" for k in KEYS) + " |")
-    if agg["excluded_diverged"]:
-        lines.append("")
-        lines.append("Excluded (numerically diverged, for every method): " +
-                     ", ".join(f"{h}/{t}" for h, t in agg["excluded_diverged"]))
-    md = "# Evaluation (zero assistance, deterministic)\n\n" + "\n".join(lines) + "\n"
+    per_cell = _per_cell(cells, KEYS)
+    per_cell_hand = _per_cell(hand_cells, HAND_KEYS)
+    for r in per_cell + per_cell_hand:
+        r["task_label"] = r["task"] + (" (diverged)" if r["diverged"] else "")
+    md = ["# Evaluation (zero assistance, deterministic)", ""]
+    if per_cell:
+        md += ["## Object tracking per hand and task", "",
+               "`replay`: the frozen imitator's deterministic actions on the dynamic object with zero residual and "
+               "zero assistance; every other row is what learning added to it.", ""]
+        md += _table(per_cell, ["method", "hand", "task_label"], KEYS)
+        md += ["", "## Macro averages (methods x hands)", ""]
+        md += _table(_macro_rows(agg, KEYS), ["method", "hand"], KEYS)
+        if agg["excluded_diverged"]:
+            md += ["", "Excluded (numerically diverged, for every method): " +
+                   ", ".join(f"{h}/{t}" for h, t in agg["excluded_diverged"])]
+    if per_cell_hand:
+        md += ["", "## Hand tracking (against the retargeted reference)", "",
+               "`imitator`: the stage-1 run itself, object prescribed (its object metrics are zero by construction, so "
+               "this is its result); joint errors over the actuated finger joints, keypoint and fingertip distances, "
+               "palm position and rotation, means over both hands and all frames.", ""]
+        md += _table(per_cell_hand, ["method", "hand", "task_label"], HAND_KEYS)
+    if notes:
+        md += ["", "Notes:", ""] + [f"- {x}" for x in notes]
+    md = "\n".join(md) + "\n"
+    # metrics.csv: one row per (method, hand, task), then the macro averages (task `all`; hand `all`:
+    # over every hand), object and hand tracking side by side (imitator rows: hand tracking only)
+    merged = {}
+    for r in per_cell + per_cell_hand:
+        merged.setdefault((r["method"], r["hand"], r["task"]), {}).update({k: r[k] for k in KEYS + HAND_KEYS if k in r})
+    for r in _macro_rows(agg, KEYS) + _macro_rows(hagg, HAND_KEYS):
+        merged.setdefault((r["method"], r["hand"], "all"), {}).update(
+            {k: r[k] for k in KEYS + HAND_KEYS if k in r and not np.isnan(r[k])})
     with open(out / "metrics.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["method", "hand"] + list(KEYS))
-        w.writerows(rows)
+        w.writerow(["method", "hand", "task"] + list(KEYS) + list(HAND_KEYS))
+        for (m, h, t), v in merged.items():
+            w.writerow([m, h, t] + [v.get(k, "") for k in KEYS + HAND_KEYS])
     plots = []
-    # per-frame errors against the thresholds
+    # per-frame errors against the thresholds (imitator runs: the object is prescribed, nothing to show;
+    # the replay dashed, once per hand and task)
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for run, e in evals:
+        if e["method"] == "imitator":
+            continue
         z = np.load(run / "eval_frames.npz")
         t = np.arange(z["pos_err_m"].shape[1]) / float(z["rate_hz"])
         ax[0].plot(t, 100 * z["pos_err_m"][0], label=f"{e['method']} {e['hand']} {e['task']}")
         ax[1].plot(t, z["rot_err_deg"][0])
+    for (h, task), (run, _) in replays.items():
+        z = np.load(run / "eval_frames.npz")
+        if "replay_pos_err_m" in z.files:
+            t = np.arange(z["replay_pos_err_m"].shape[1]) / float(z["rate_hz"])
+            ax[0].plot(t, 100 * z["replay_pos_err_m"][0], ls="--", label=f"replay {h} {task}")
+            ax[1].plot(t, z["replay_rot_err_deg"][0], ls="--")
     ax[0].axhline(100 * POS_THRESH, color="k", ls="--", lw=1)
     ax[1].axhline(ROT_THRESH_DEG, color="k", ls="--", lw=1)
     ax[0].set_ylabel("root position error (cm)")
     ax[1].set_ylabel("root rotation error (deg)")
     ax[1].set_xlabel("time (s)")
-    ax[0].legend(fontsize=7)
+    if ax[0].get_legend_handles_labels()[0]:
+        ax[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "errors.png", dpi=100)
     plt.close(fig)
@@ -83,7 +202,8 @@ def report(runs, out) -> dict:
     ax.set_xticklabels(hands)
     ax.set_ylabel("SR")
     ax.set_ylim(0, 1)
-    ax.legend(fontsize=7)
+    if methods:
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "sr.png", dpi=100)
     plt.close(fig)
@@ -98,7 +218,8 @@ def report(runs, out) -> dict:
             ax.plot([r["epoch"] for r in rs], ys, label=f"{e['method']} {e['hand']}")
     ax.set_xlabel("epoch")
     ax.set_ylabel("object tracking reward (mean per step)")
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "training.png", dpi=100)
     plt.close(fig)
@@ -124,6 +245,6 @@ def report(runs, out) -> dict:
         break
     md += "\n" + "\n".join(f"![{p}]({p})" for p in plots) + "\n"
     (out / "report.md").write_text(md)
-    (out / "aggregate.json").write_text(json.dumps(agg, indent=2))
+    (out / "aggregate.json").write_text(json.dumps({**agg, "hand_tracking": hagg}, indent=2))
     return {"report": str(out / "report.md"), "csv": str(out / "metrics.csv"), "plots": [str(out / p) for p in plots],
-            "aggregate": agg}
+            "aggregate": agg, "hand_tracking": hagg, "notes": notes}
