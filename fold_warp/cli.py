@@ -261,14 +261,37 @@ def cmd_report(args):
     print(f"wrote {res['report']}, {res['csv']}, " + ", ".join(res["plots"]))
 
 
+def parse_frames(text: str | None) -> tuple | None:
+    """``--frames a:b`` -> (a, b), control steps [a, b) with 0 <= a < b; None/empty -> None."""
+    if not text:
+        return None
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        a, b = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise FoldError(f"--frames {text!r}: expected a:b, two integers (control steps [a, b)), e.g. 0:120") from None
+    if not 0 <= a < b:
+        raise FoldError(f"--frames {text!r}: expected 0 <= a < b")
+    return a, b
+
+
+def parse_worlds(text: str) -> tuple:
+    """``--worlds 0,1,3`` -> (0, 1, 3): distinct non-negative world indices."""
+    try:
+        worlds = tuple(int(w) for w in text.split(","))
+    except ValueError:
+        raise FoldError(f"--worlds {text!r}: expected comma-separated world indices, e.g. 0 or 0,1,3") from None
+    if any(w < 0 for w in worlds) or len(set(worlds)) != len(worlds):
+        raise FoldError(f"--worlds {text!r}: expected distinct world indices >= 0")
+    return worlds
+
+
 def cmd_export_usd(args):
     from fold_warp.export.usd import export_run
 
-    frames = None
-    if args.frames:
-        a, b = args.frames.split(":")
-        frames = (int(a), int(b))
-    worlds = tuple(int(w) for w in args.worlds.split(","))
+    frames, worlds = parse_frames(args.frames), parse_worlds(args.worlds)  # export_run checks --out first
     print(f"wrote {export_run(args.run_dir, args.out, worlds, frames)}")
 
 
@@ -542,6 +565,10 @@ def main(argv=None) -> int:
         else:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
+        if getattr(args, "device", None) is not None:  # before any loading, retargeting or allocation
+            from fold_warp.sim.batch import check_device
+
+            check_device(args.device)
         rc = args.func(args)
     except FoldError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -10,6 +10,7 @@ force x scale) and the active anchors are Points. Several worlds are laid out si
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,46 @@ import numpy as np
 from fold_warp.errors import FoldError
 
 FORCE_SCALE = 0.01  # m of arrow per N
+USD_SUFFIXES = (".usda", ".usd", ".usdc")
+
+
+def check_usd_path(out) -> Path:
+    """The output of an export, checked before any work and without writing anything: a .usda / .usd
+    (/ .usdc) name, not a folder, under a folder that exists or can be made and is writable (probed
+    with a temporary file, removed again)."""
+    import tempfile
+
+    out = Path(out)
+    if out.suffix.lower() not in USD_SUFFIXES:
+        raise FoldError(f"export-usd: --out {out}: expected a file name ending in .usda or .usd (.usdc: binary)")
+    if out.is_dir():
+        raise FoldError(f"export-usd: --out {out} is a folder; expected a .usda or .usd file name")
+    folder = out.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise FoldError(f"export-usd: cannot write {out}: {folder} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".fold_warp_write_test_")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise FoldError(f"export-usd: cannot write {out}: the folder {folder} is not writable "
+                        f"({e.strerror or e})") from None
+    return out
+
+
+def _check_selection(W: int, T: int, worlds, frames) -> tuple:
+    """(a, b) of `frames` (None: all) after checking frames and worlds against a W x T recording."""
+    a, b = (0, T) if frames is None else frames
+    if not (0 <= a < b <= T):
+        raise FoldError(f"export-usd: frames {a}:{b} outside the recorded 0:{T}")
+    bad = [w for w in worlds if not 0 <= w < W]
+    if bad:
+        raise FoldError(f"export-usd: worlds {bad} not recorded (0..{W - 1})")
+    if len(set(worlds)) != len(worlds):
+        raise FoldError(f"export-usd: worlds {list(worlds)} repeat an index")
+    return a, b
 
 
 def _name(s: str) -> str:
@@ -79,19 +120,40 @@ def export_rollout(model, bodies, xpos, xquat, out, rate_hz: float, *, worlds=(0
     to export; `ghost` = (body ids, pos (T, 3), quat (T, 4), alpha (T,)) of the reference object
     (its root body first, the hinge applied to the others); anchors/forces (W, T, N, 3) world, mask
     (W, T, N)."""
-    import mujoco
-    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+    from pxr import Usd
 
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = check_usd_path(out)
     W, T = xpos.shape[:2]
-    a, b = (0, T) if frames is None else frames
-    if not (0 <= a < b <= T):
-        raise FoldError(f"export-usd: frames {a}:{b} outside the recorded 0:{T}")
-    bad = [w for w in worlds if not 0 <= w < W]
-    if bad:
-        raise FoldError(f"export-usd: worlds {bad} not recorded (0..{W - 1})")
-    stage = Usd.Stage.CreateNew(str(out))
+    a, b = _check_selection(W, T, worlds, frames)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise FoldError(f"export-usd: cannot create the folder {out.parent}: {e.strerror or e}") from None
+    # written under a temporary name, renamed when complete: a failed export leaves nothing behind
+    tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp{out.suffix}")
+    try:
+        stage = Usd.Stage.CreateNew(str(tmp))
+    except Exception as e:  # noqa: BLE001 - pxr's Tf errors are multi-line
+        raise FoldError(f"export-usd: cannot write {out}: {' '.join(str(e).split())}") from None
+    try:
+        _fill_stage(stage, model, bodies, xpos, xquat, rate_hz, worlds, a, b, ghost, anchors, forces, mask, spacing)
+        stage.GetRootLayer().Save()
+        del stage
+        os.replace(tmp, out)
+    except BaseException as e:
+        tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise FoldError(f"export-usd: cannot write {out}: {e.strerror or e}") from None
+        if type(e).__module__.startswith("pxr"):
+            raise FoldError(f"export-usd: cannot write {out}: {' '.join(str(e).split())}") from None
+        raise
+    return out
+
+
+def _fill_stage(stage, model, bodies, xpos, xquat, rate_hz, worlds, a, b, ghost, anchors, forces, mask, spacing):
+    import mujoco
+    from pxr import Gf, UsdGeom, Vt
+
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
     stage.SetTimeCodesPerSecond(float(rate_hz))
@@ -149,9 +211,6 @@ def export_rollout(model, bodies, xpos, xquat, out, rate_hz: float, *, worlds=(0
                 pa.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, x)) for x in seg]), float(t))
                 act = p0[mask[w, t]] if mask is not None else p0
                 wa.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, x)) for x in act]), float(t))
-    stage.GetRootLayer().Save()
-    del Sdf
-    return out
 
 
 def export_run(run_dir, out, worlds=(0,), frames=None) -> Path:
@@ -159,11 +218,18 @@ def export_run(run_dir, out, worlds=(0,), frames=None) -> Path:
     from fold_warp.eval.evaluate import _run_config
     from fold_warp.rl.runner import TrainConfig, _setup
 
+    out = check_usd_path(out)
     run = Path(run_dir)
     rec = run / "eval_frames.npz"
     if not rec.exists():
         raise FoldError(f"{run}: no evaluation record (eval_frames.npz); run `fold-warp evaluate --run-dir {run}` first")
-    z = np.load(rec)
+    try:
+        z = np.load(rec)
+        W, T = z["xpos"].shape[:2]
+    except Exception as e:  # noqa: BLE001 - any unreadable record is reported the same way
+        raise FoldError(f"{rec}: not a readable evaluation record ({' '.join(str(e).split())}); "
+                        f"run `fold-warp evaluate --run-dir {run}` again") from None
+    _check_selection(W, T, worlds, frames)  # before the scene is built
     cfg = _run_config(run)
     scene, _, _ = _setup(TrainConfig(**cfg["train"]), cfg["stage"])
     m = scene.model

@@ -35,22 +35,156 @@ def init_warp(quiet: bool = True):
     return wp
 
 
-def resolve_device(device: str | None = None) -> str:
-    """'cpu', 'cuda' or 'cuda:N'; None -> 'cuda' when a CUDA device exists, else 'cpu'."""
-    wp = init_warp()
+def _cuda_driver_loadable() -> bool:
+    """Whether the NVIDIA driver library loads (what Warp tries first; without it Warp has no CUDA)."""
+    import ctypes
+    import sys
+
+    for lib in (("nvcuda.dll",) if sys.platform == "win32" else ("libcuda.so", "libcuda.so.1")):
+        try:
+            ctypes.CDLL(lib)
+            return True
+        except OSError:
+            continue
+    return False
+
+
+def check_device(device: str | None) -> str | None:
+    """Validate a device name before any work (the CLI calls this first, for every command that takes
+    ``--device``). None (automatic) and 'cpu' pass without starting Warp; 'cuda' and 'cuda:N' need a
+    CUDA device that Warp sees. Returns the canonical name ('cuda' -> 'cuda:0'); a one-line
+    SimulationError otherwise."""
+    import re
+
     if device is None:
-        return "cuda:0" if wp.is_cuda_available() else "cpu"
-    if device == "cuda":
-        device = "cuda:0"
-    if device.startswith("cuda") and not wp.is_cuda_available():
-        raise SimulationError(f"device {device!r} requested but Warp sees no CUDA device; use --device cpu")
-    if device != "cpu" and not device.startswith("cuda:"):
+        return None
+    name = str(device).strip()
+    if name == "cpu":
+        return name
+    if name == "cuda":
+        name = "cuda:0"
+    if not re.fullmatch(r"cuda:\d+", name):
         raise SimulationError(f"device {device!r}: expected 'cpu', 'cuda' or 'cuda:N'")
+    if not _WARP_READY and not _cuda_driver_loadable():  # no driver: say so without starting Warp
+        raise SimulationError(f"device {device!r} requested but Warp sees no CUDA device on this machine "
+                              "(no NVIDIA driver); use --device cpu")
+    wp = init_warp()
+    if not wp.is_cuda_available():
+        raise SimulationError(f"device {device!r} requested but Warp sees no CUDA device on this machine; "
+                              "use --device cpu")
+    n = wp.get_cuda_device_count()
+    if int(name.split(":")[1]) >= n:
+        raise SimulationError(f"device {device!r}: Warp sees {n} CUDA device(s), cuda:0 to cuda:{n - 1}")
     try:
-        wp.get_device(device)
-    except Exception as e:
+        wp.get_device(name)
+    except Exception as e:  # noqa: BLE001 - reported as one line
         raise SimulationError(f"device {device!r}: {e}") from e
-    return device
+    return name
+
+
+def resolve_device(device: str | None = None) -> str:
+    """'cpu', 'cuda' or 'cuda:N' (validated by `check_device`); None -> 'cuda:0' when a CUDA device
+    exists, else 'cpu'."""
+    if device is None:
+        return "cuda:0" if init_warp().is_cuda_available() else "cpu"
+    return check_device(device)
+
+
+def _jacobian_row_bytes(model) -> int:
+    """Bytes per constraint row of the Jacobian MuJoCo-Warp allocates: dense, nv (padded to 4) floats;
+    sparse (nv > 32), a value and a column index per non-zero, at most the DoFs of the two deepest
+    kinematic chains (a contact couples two bodies)."""
+    import mujoco
+
+    sparse = model.nv > 32 if model.opt.jacobian == mujoco.mjtJacobian.mjJAC_AUTO else bool(mujoco.mj_isSparse(model))
+    if not sparse:
+        return 4 * (-(-model.nv // 4) * 4)
+    depth = np.zeros(model.nbody, dtype=np.int64)
+    for b in range(1, model.nbody):  # parents come before their children
+        depth[b] = depth[model.body_parentid[b]] + model.body_dofnum[b]
+    return 8 * int(min(model.nv, 2 * depth.max()))
+
+
+def estimate_batch_bytes(model, nworld: int, nconmax: int, njmax: int) -> int:
+    """Bytes of the arrays MuJoCo-Warp allocates for `nworld` worlds of `model` (put_data) plus this
+    class's reset buffers, from the model sizes: per world the constraint rows (njmax x (Jacobian
+    non-zeros + ~20 values)), the contacts (nconmax x 42 values), the mass-matrix factors (nC, nD)
+    and per body / DoF / geom / site / joint / actuator state; plus the model itself (once, ~1.5x
+    MuJoCo's binary size). 6-15% above what mujoco_warp 4.0 allocates for the built-in scenes and for
+    dense models (tests/test_cli_errors.py checks it)."""
+    import mujoco
+
+    m = model
+    per_world = (njmax * (_jacobian_row_bytes(m) + 80) + 168 * nconmax + 360 * m.nbody + 170 * m.nv
+                 + 48 * (m.nsite + m.ngeom) + 24 * (m.njnt + m.nu) + 40 * m.nC + 4 * m.nD
+                 + 4 * (m.nq + m.nv + m.nu) * 3 + 8 * (m.nq + m.na + m.nmocap * 7 + m.nsensordata) + 1024)
+    return int(nworld) * int(per_world) + int(1.5 * mujoco.mj_sizeModel(m))
+
+
+def available_memory(device: str) -> tuple[int, str]:
+    """(bytes, what): free memory of a CUDA device, else the host RAM available to this process
+    (MemAvailable, capped by a cgroup memory limit)."""
+    if device.startswith("cuda"):
+        return int(init_warp().get_device(device).free_memory), f"is free on {device}"
+    avail = None
+    try:
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            avail = 1 << 62  # unknown: do not refuse
+    cg = "/sys/fs/cgroup/"
+    for limit, used, stat, cache in (("memory.max", "memory.current", "memory.stat", "inactive_file"),
+                                     ("memory/memory.limit_in_bytes", "memory/memory.usage_in_bytes",
+                                      "memory/memory.stat", "total_inactive_file")):
+        try:
+            lim, cur = open(cg + limit).read().strip(), int(open(cg + used).read().strip())
+        except (OSError, ValueError):
+            continue
+        try:  # reclaimable page cache counts as available
+            cur -= int(dict(line.split()[:2] for line in open(cg + stat)).get(cache, 0))
+        except (OSError, ValueError):
+            pass
+        if lim.isdigit() and int(lim) < 1 << 60:
+            avail = min(avail, int(lim) - cur)
+        break
+    return int(avail), "of host RAM is available"
+
+
+# on the CPU, put_data's numpy staging copies add to the arrays themselves (measured peak RSS 1.27-1.35x)
+HOST_STAGING_FACTOR = 1.4
+
+
+def _fmt_bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if abs(n) < 1000 or unit == "TB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000.0
+
+
+def check_batch_fits(model, nworld: int, nconmax: int, njmax: int, device: str) -> int:
+    """Refuse, before allocating anything, a batch whose estimated memory (`estimate_batch_bytes`, x
+    HOST_STAGING_FACTOR on the CPU) exceeds what the device has free. Returns the estimate (bytes).
+    FOLD_WARP_NO_MEMORY_CHECK=1 skips the check."""
+    need = estimate_batch_bytes(model, nworld, nconmax, njmax)
+    if not device.startswith("cuda"):
+        need = int(need * HOST_STAGING_FACTOR)
+    if os.environ.get("FOLD_WARP_NO_MEMORY_CHECK"):
+        return need
+    have, what = available_memory(device)
+    if need > have:
+        per = need / nworld
+        fit = max(int(have // per), 0)
+        raise SimulationError(
+            f"nworld {nworld}: the batch needs about {_fmt_bytes(need)} ({_fmt_bytes(per)} per world at nconmax "
+            f"{nconmax}, njmax {njmax}) but only {_fmt_bytes(max(have, 0))} {what}; use at most about {fit} "
+            "worlds (FOLD_WARP_NO_MEMORY_CHECK=1 skips this check)")
+    return need
 
 
 # fields that the captured step reads or writes through fixed pointers
@@ -82,6 +216,7 @@ class BatchSim:
         self.nconmax = int(nconmax)
         self.njmax = int(njmax if njmax is not None else 4 * nconmax + 2 * model.neq + model.nv)
         self.reset_bad_worlds = reset_bad_worlds
+        self.memory_estimate = check_batch_fits(model, self.nworld, self.nconmax, self.njmax, self.device)
         mjd = mujoco.MjData(model)
         if home_qpos is not None:
             mjd.qpos[:] = self._check_rows(home_qpos, model.nq, "home_qpos", allow_batch=False)
