@@ -297,6 +297,26 @@ class BatchSim:
         write_masked(mask, self._reset_qvel, d.qvel)
         write_masked(mask, self._reset_ctrl, d.ctrl)
 
+    def restore(self, mask) -> None:
+        """Load the reset state of the worlds in `mask` (device bool array), on the simulator's device."""
+        with self._wp.ScopedDevice(self.device):
+            self._restore(mask)
+
+    def kinematics(self) -> None:
+        """Recompute positions/orientations (bodies, sites, geoms) from qpos, on the simulator's device."""
+        with self._wp.ScopedDevice(self.device):
+            self._mjw.kinematics(self.m, self.d)
+
+    @property
+    def bad(self):
+        """(nworld,) device bool array: worlds found non-finite in the last step (already reset)."""
+        return self._bad
+
+    @property
+    def overflow_count(self):
+        """(nworld,) device int array: contact/constraint buffer overflows per world since construction."""
+        return self._overflow_count
+
     def _current_key(self):
         return tuple(getattr(self.d, f).ptr for f in _GRAPH_FIELDS)
 
