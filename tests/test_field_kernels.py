@@ -324,3 +324,30 @@ def test_pyramid_projection_matches_a_brute_force_qp():
                        method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
         assert (A @ x <= b + 1e-9).all()
         assert 0.5 * ((x - p) ** 2).sum() <= res.fun + 1e-6 * (1 + res.fun)
+
+
+def test_pyramid_projection_jacobian_matches_finite_differences():
+    """The dual Newton's generalized Jacobian of the projection, in every region (interior, one or
+    both tangents clipped, the cap x_n = fmax, the apex), against central differences."""
+
+    @wp.kernel
+    def k(pp: wp.array(dtype=wp.vec3d), x: wp.array(dtype=wp.vec3d), J: wp.array(dtype=wp.mat33d)):
+        i = wp.tid()
+        x[i] = qp.project_pyramid(pp[i], wp.float64(0.5), wp.float64(100.0))
+        J[i] = qp.project_pyramid_jac(pp[i], wp.float64(0.5), wp.float64(100.0))
+
+    pts = np.concatenate([RNG.normal(0, 60, (300, 3)), RNG.normal(0, 5, (100, 3)),
+                          [[50.0, 3, -4], [50.0, 40, 2], [50.0, 40, -60], [150.0, 10, -3], [150.0, 200, 5], [-5, 1, 1]]])
+    h = 1e-6
+    allp = np.concatenate([pts] + [pts + s * h * e for e in np.eye(3) for s in (1, -1)])
+    x = wp.zeros(len(allp), dtype=wp.vec3d, device="cpu")
+    J = wp.zeros(len(allp), dtype=wp.mat33d, device="cpu")
+    wp.launch(k, dim=len(allp), inputs=[wp.array(allp, dtype=wp.vec3d, device="cpu")], outputs=[x, J], device="cpu")
+    X = x.numpy().reshape(7, len(pts), 3)
+    Jg = J.numpy()[:len(pts)]
+    fd = np.stack([(X[1 + 2 * j] - X[2 + 2 * j]) / (2 * h) for j in range(3)], axis=-1)  # (n, 3, 3)
+    # skip points within h of a kink, where the one-sided derivatives differ
+    smooth = np.abs(np.stack([(X[1 + 2 * j] - X[0]) / h - (X[0] - X[2 + 2 * j]) / h for j in range(3)], -1)).max((1, 2)) < 1e-5
+    assert smooth.sum() > 350
+    np.testing.assert_allclose(Jg[smooth], fd[smooth], atol=1e-6)
+    assert np.allclose(Jg, np.swapaxes(Jg, 1, 2)) and (np.linalg.eigvalsh(Jg) > -1e-12).all()  # symmetric PSD

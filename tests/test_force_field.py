@@ -111,3 +111,40 @@ def test_profile_field_cli(synth_root, capsys):
     res = json.loads(capsys.readouterr().out)
     assert set(res["stages_ms"]) == {"wrench", "contact_map", "qp_inputs", "solve", "resultants", "total"}
     assert res["nworld"] == 4 and res["anchors"] == 64 and res["total_ms"] > 0
+
+
+def test_warm_started_field_matches_a_cold_one_and_resets(setup):
+    """Consecutive control steps with the warm start (the default) give the cold field; reset
+    worlds start cold; the stale warm start of another state is harmless."""
+    scene, clip, ref = setup
+    rng = np.random.default_rng(3)
+    off = rng.normal(0, 0.01, (4, 3))
+    warm = ForceField(scene, _sim_at(scene, clip, ref, np.array([10, 60, 120, 180]), off), clip,
+                      FieldConfig(contact_threshold=0.015))
+    assert warm.config.warm_start
+    for k, steps in enumerate([np.array([10, 60, 120, 180]), np.array([11, 61, 121, 181]), np.array([40, 62, 122, 182])]):
+        sim = _sim_at(scene, clip, ref, steps, off)
+        warm.sim.d.qpos.assign(sim.d.qpos)
+        warm.sim.d.xpos.assign(sim.d.xpos)
+        warm.sim.d.xmat.assign(sim.d.xmat)
+        warm.sim.d.geom_xpos.assign(sim.d.geom_xpos)
+        warm.sim.d.geom_xmat.assign(sim.d.geom_xmat)
+        warm.sim.d.qvel.assign(sim.d.qvel)
+        if k == 2:
+            warm.reset_worlds(np.array([True, False, False, False]))
+        warm.compute(steps)
+        cold = ForceField(scene, sim, clip, FieldConfig(contact_threshold=0.015, warm_start=False))
+        cold.compute(steps)
+        a, b = warm.outputs(), cold.outputs()
+        ia = warm.solver_info()
+        assert (ia.status == 0).all()
+        oa = objective(a["forces"].astype(np.float64), a["anchor_pos"], a["wrench_cmd"])
+        ob = objective(b["forces"].astype(np.float64), b["anchor_pos"], b["wrench_cmd"])
+        np.testing.assert_allclose(oa, ob, rtol=1e-5, atol=1e-7)
+        if k == 1:
+            assert (ia.iterations == 0).all()  # dual Newton from the previous step only
+        if k == 2:
+            assert ia.iterations[0] > 0  # reset: cold
+    st = warm.warm_state()
+    assert st["NU"].shape == (4, 6) and st["WOK"].shape == (4,)
+    warm.load_warm_state(st)
