@@ -296,3 +296,20 @@ def test_missing_encoder_is_an_error_naming_the_file(stage1, tmp_path):
                       encoder_run=str(tmp_path / "nowhere"), **kw)
     with pytest.raises(TrainError, match=r"nowhere/encoder\.pt.*train encoder"):
         train("residual", cfg, progress=False)
+
+
+def test_latent_after_an_auto_reset_describes_the_new_state(env_setup):
+    """The field and latent are computed after the resets: a reset world's next observation carries
+    its new state's latent, not the previous episode's last one."""
+    import warp as wp
+
+    env = _env(env_setup, mode="residual", field=True, nworld=4, early_termination=False)
+    env.latent_fn = lambda e: wp.to_torch(e.field.world_pos).sum(1).repeat(1, 43)[:, :128]  # noqa: E731
+    for k in range(3):
+        env.step(_actions(env, k))
+    env.views["qvel"][2, 0] = float("nan")  # world 2 resets in the next step
+    obs, _, done, _ = env.step(_actions(env, 3))
+    assert done[2] and int(env.t[2]) == 0
+    fresh = env.refresh_latent()
+    torch.testing.assert_close(obs[:, -128:], fresh[:, -128:], atol=1e-5, rtol=0)
+    torch.testing.assert_close(obs, fresh, atol=1e-5, rtol=0)

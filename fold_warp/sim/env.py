@@ -293,6 +293,8 @@ class FoldEnv:
         m[idx] = True
         self.sim.restore(wp.from_torch(m))
         self.sim.kinematics()
+        if self.field is not None:  # a new episode's first solve starts cold, not from another episode's dual
+            self.field.reset_worlds(m)
         self.assisted[idx] = False
         self._sample_gains(idx)
         self.ep_return[idx] = 0.0
@@ -397,12 +399,6 @@ class FoldEnv:
         contact_stats(self.sim.m, self.sim.d, self.tables, self.scene.obj_bodies["top"],
                       self.scene.obj_bodies["bottom"], self.cstats)
         t0 = self._mark("contact_stats", t0)
-        if self.field is not None:
-            self.field.compute(timed=self.profile is not None)
-            t0 = self._mark("field", t0)
-            if self.latent_fn is not None:  # the frozen field encoder, set by the trainer
-                self.latent = self.latent_fn(self)
-                t0 = self._mark("encoder", t0)
         terms, info = self._rewards(a)
         reward = R.total_reward(terms, self.weights)
         obs = self.observations()
@@ -417,13 +413,23 @@ class FoldEnv:
         info["episode_terms"] = {k: v.clone() for k, v in self.ep_terms.items()}
         info["episode_assisted"] = self.assisted.clone()
         info["episode_end"] = self.t.clone()  # the clip step each episode reached (random starts: not its length)
-        info["final_obs"] = obs  # before any reset: what a time-out bootstraps from
+        info["final_obs"] = obs  # before any reset: what a time-out bootstraps from (last step's latent)
         self.steps += 1
         t0 = self._mark("rewards_obs", t0)
-        if done.any() and self.config.auto_reset:
+        reset = bool(done.any()) and self.config.auto_reset
+        if reset:
             self._reset(done)
+        t0 = self._mark("resets", t0)
+        # the field and its latent last, for the states the next action sees (reset worlds included)
+        if self.field is not None:
+            self.field.compute(timed=self.profile is not None)
+            t0 = self._mark("field", t0)
+            if self.latent_fn is not None:  # the frozen field encoder, set by the trainer
+                self.latent = self.latent_fn(self)
+                t0 = self._mark("encoder", t0)
+        if reset or self.latent_in_obs:
             obs = self.observations()
-        self._mark("resets", t0)
+            self._mark("rewards_obs", t0)
         return obs, reward, done, info
 
     def refresh_latent(self):
@@ -597,6 +603,7 @@ class FoldEnv:
         out["latent"] = self.latent.clone().cpu()
         if self.field is not None:
             out["field_world_pos"] = wp.to_torch(self.field.world_pos).clone().cpu()
+            out["field_warm"] = self.field.warm_state()  # numpy copies
         out["voc"] = self.voc.state_dict()
         return out
 
@@ -616,6 +623,8 @@ class FoldEnv:
         self.latent.copy_(s["latent"].to(self.tdev))
         if self.field is not None and "field_world_pos" in s:
             wp.to_torch(self.field.world_pos).copy_(s["field_world_pos"].to(self.tdev))
+        if self.field is not None and "field_warm" in s:  # the solver's warm start: resumes stay exact
+            self.field.load_warm_state(s["field_warm"])
 
     def reference_action(self):
         """Actions that command exactly the reference at t+1 (zero wrist offset, reference fingers)."""
