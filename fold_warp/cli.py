@@ -80,12 +80,12 @@ def cmd_sim_check(args):
 
 
 def _demo_kw(args) -> dict:
+    """ARCTIC loader options (ignored for DexMachina folders, see fold_warp.data.source)."""
     kw = {}
-    if args.format == "arctic":
-        if args.mano_dir:
-            kw["mano_dir"] = args.mano_dir
-        if args.processed_dir:
-            kw["processed_dir"] = args.processed_dir
+    if getattr(args, "mano_dir", None):
+        kw["mano_dir"] = args.mano_dir
+    if getattr(args, "processed_dir", None):
+        kw["processed_dir"] = args.processed_dir
     return kw
 
 
@@ -93,6 +93,50 @@ def _load_demo(args):
     from fold_warp.data import load_demo
 
     return load_demo(args.root, args.seq, format=args.format, **_demo_kw(args))
+
+
+def _task_scene(args, hand=None):
+    """(clip, scene) of --task on the demo source named by --root/--format or the task YAML."""
+    from fold_warp.sim.scene import load_task_scene
+
+    return load_task_scene(args.task, getattr(args, "root", None), getattr(args, "format", None),
+                           hand or args.hand, hand_mjcf=getattr(args, "hand_mjcf", None),
+                           hand_spec=getattr(args, "hand_spec", None), n_anchors=getattr(args, "anchors", 256),
+                           **_demo_kw(args))
+
+
+def _check_format(args):
+    """Commands whose settings carry no format (train, sweep) read it from the task YAML or the
+    folder's layout: an explicit --format must agree with that, never be dropped silently."""
+    if not getattr(args, "format", None):
+        return
+    from fold_warp.data.clips import load_task
+    from fold_warp.data.source import resolve_source
+
+    tasks = [args.task] if getattr(args, "task", None) else []
+    for t in tasks:
+        task = load_task(t)
+        src = resolve_source(args.root, None, task)
+        if src.format != args.format:
+            raise FoldError(f"--format {args.format}: {src.root} is a {src.format} folder (its layout"
+                            f"{' or the task YAML' if task.format else ''} says so); point --root at the "
+                            f"{args.format} folder or set `format:` in the task YAML")
+    if not tasks and args.root:
+        from fold_warp.data.source import detect_format
+
+        got = detect_format(args.root)
+        if got != args.format:
+            raise FoldError(f"--format {args.format}: {args.root} is laid out as a {got} folder")
+
+
+def _train_checked(args):
+    _check_format(args)
+    return cmd_train(args)
+
+
+def _sweep_checked(args):
+    _check_format(args)
+    return cmd_sweep(args)
 
 
 def cmd_demo_synth(args):
@@ -130,24 +174,24 @@ def cmd_demo_tasks(args):
 
 
 def cmd_retarget(args):
-    from fold_warp.data.clips import load_clip
     from fold_warp.retarget import RetargetConfig, retarget
-    from fold_warp.sim.scene import build_scene
 
-    clip = load_clip(args.task, args.root, format=args.format, **_demo_kw(args))
-    scene = build_scene(args.hand, clip.task.object, hand_mjcf=args.hand_mjcf, hand_spec=args.hand_spec)
+    clip, scene = _task_scene(args)
     ref = retarget(scene, clip, RetargetConfig(), progress=not args.json)
     ref.save(args.out)
     keys = ("fingertip_err_mm_mean", "fingertip_err_mm_max", "penetration_mm_max", "joint_limit_violations", "frames")
     res = {k: ref.metrics[k] for k in keys}
-    res.update(out=str(args.out), hand=ref.hand, task=ref.task, repaired_frames=ref.metrics["repaired_frames"])
+    res.update(out=str(args.out), hand=ref.hand, task=ref.task, repaired_frames=ref.metrics["repaired_frames"],
+               object=scene.meta["object"].get("source", "built-in"), support=scene.meta["support"],
+               source=scene.meta.get("source"))
     _print(res, args.json)
 
 
 def cmd_profile_field(args):
     from fold_warp.profiling import profile_field
 
-    res = profile_field(args.hand, args.task, args.nworld, args.anchors, args.device, args.repeats, args.root)
+    res = profile_field(args.hand, args.task, args.nworld, args.anchors, args.device, args.repeats, args.root,
+                        format=args.format)
     if args.json:
         print(json.dumps(res, indent=2))
     else:
@@ -159,20 +203,20 @@ def cmd_profile_field(args):
 
 
 def env_check(hand, task, root, mode="residual", nworld=8, steps=60, voc_kp=80.0, voc_kv=5.0, device=None,
-              field=True, hand_mjcf=None, hand_spec=None, cache_dir="runs/cache", seed=0) -> dict:
+              field=True, hand_mjcf=None, hand_spec=None, cache_dir="runs/cache", seed=0, format=None,
+              loader_kw=None) -> dict:
     """Two short rollouts: the VOC alone (hands parked away) and the reference actions with the VOC."""
     import time
 
     import torch
 
-    from fold_warp.data.clips import load_clip
     from fold_warp.retarget import cached_retarget
     from fold_warp.sim.env import EnvConfig, FoldEnv
-    from fold_warp.sim.scene import build_scene
+    from fold_warp.sim.scene import load_task_scene
     from fold_warp.sim.voc import VOCConfig, VOCCurriculum
 
-    clip = load_clip(task, root)
-    scene = build_scene(hand, clip.task.object, hand_mjcf=hand_mjcf, hand_spec=hand_spec)
+    clip, scene = load_task_scene(task, root, format, hand, hand_mjcf=hand_mjcf, hand_spec=hand_spec,
+                                  **(loader_kw or {}))
     ref = cached_retarget(scene, clip, cache_dir)
     steps = min(steps, clip.n_steps - 2)
     voc = lambda: VOCCurriculum(clip.demo.T, VOCConfig(kp=voc_kp, kv=voc_kv), enabled=voc_kp > 0 or voc_kv > 0)  # noqa: E731
@@ -199,7 +243,9 @@ def env_check(hand, task, root, mode="residual", nworld=8, steps=60, voc_kp=80.0
         torch.cuda.synchronize()
     dt = time.perf_counter() - t0
     h2 = env.sim.health()
-    return {"hand": hand, "task": clip.task.name, "mode": mode, "nworld": nworld, "steps": steps,
+    sup = scene.meta.get("support")
+    return {"hand": hand, "task": clip.task.name, "object": scene.meta["object"].get("source", "built-in"),
+            "support_top_m": None if sup is None else sup["top"], "mode": mode, "nworld": nworld, "steps": steps,
             "rewards": {k: round(float(np.mean(v)), 5) for k, v in terms.items()},
             "voc_pos_err_cm": round(100 * float(np.mean(errs["pos"])), 4),
             "voc_rot_err_deg": round(float(np.mean(errs["rot"])), 4),
@@ -211,7 +257,8 @@ def env_check(hand, task, root, mode="residual", nworld=8, steps=60, voc_kp=80.0
 
 def cmd_env_check(args):
     res = env_check(args.hand, args.task, args.root, args.mode, args.nworld, args.steps, args.voc_kp, args.voc_kv,
-                    args.device, args.field == "on", args.hand_mjcf, args.hand_spec, args.cache_dir, args.seed)
+                    args.device, args.field == "on", args.hand_mjcf, args.hand_spec, args.cache_dir, args.seed,
+                    format=args.format, loader_kw=_demo_kw(args))
     _print(res, args.json)
 
 
@@ -298,7 +345,8 @@ def cmd_export_usd(args):
 def cmd_profile_train(args):
     from fold_warp.profiling import profile_train
 
-    res = profile_train(args.hand, args.task, args.nworld, args.steps, args.device, args.root, args.nvtx)
+    res = profile_train(args.hand, args.task, args.nworld, args.steps, args.device, args.root, args.nvtx,
+                        format=args.format)
     if args.json:
         print(json.dumps(res, indent=2))
     else:
@@ -316,9 +364,17 @@ def cmd_sweep(args):
     print(json.dumps(res, indent=2))
 
 
-def _add_demo_args(p):
-    p.add_argument("--root", required=True, help="demo root: ARCTIC layout (raw_seqs/, meta/) or DexMachina folder")
-    p.add_argument("--format", default="arctic", choices=["arctic", "dexmachina"])
+DEMO_ROOT_HELP = ("demo source folder: an ARCTIC layout (raw_seqs/, meta/object_vtemplates/) or a DexMachina "
+                  "folder (its assets/arctic as it is: processed/sNN/<seq>.npy, object models <obj>/ beside); "
+                  "default: the task YAML's root")
+DEMO_FORMAT_HELP = "arctic or dexmachina (default: the task YAML's, else detected from the folder's layout)"
+
+
+def _add_demo_args(p, root_help: str = DEMO_ROOT_HELP, loader_opts: bool = True, root_required: bool = False):
+    p.add_argument("--root", default=None, required=root_required, help=root_help)
+    p.add_argument("--format", default=None, choices=["arctic", "dexmachina"], help=DEMO_FORMAT_HELP)
+    if not loader_opts:
+        return
     p.add_argument("--mano-dir", default=None, help="your MANO model folder (finger keypoints via smplx)")
     p.add_argument("--processed-dir", default=None, help="ARCTIC processed/seqs folder (world joints)")
 
@@ -326,15 +382,17 @@ def _add_demo_args(p):
 def cmd_quickstart(args):
     import time
 
-    from fold_warp.data.clips import load_clip
     from fold_warp.data.synthetic import write_arctic
     from fold_warp.profiling import make_field, time_field
     from fold_warp.retarget import retarget
     from fold_warp.sim.check import sim_check
-    from fold_warp.sim.scene import build_scene
+    from fold_warp.sim.scene import load_task_scene
 
     out = Path(args.out)
-    task = "box-30-230-s01-use_01"
+    task = args.task or "box-30-230-s01-use_01"
+    hand = args.hand
+    if args.task and not args.root:
+        raise FoldError("quickstart --task needs --root (a demo source); without both it runs the synthetic default")
     print("fold-warp quickstart: stages of the FoLD pipeline")
     for name, built in QUICKSTART_STAGES:
         print(f"  [{'built' if built else 'not built yet'}] {name}")
@@ -342,16 +400,21 @@ def cmd_quickstart(args):
     print("\n[1/6] simulation check (allegro + box, 4 worlds, 30 control steps):")
     _print(res, False)
     t = time.time()
-    write_arctic(out / "demos", sequences=["s01/box_use_01"], seed=0)
-    clip = load_clip(task, out / "demos")
-    print(f"\n[2/6] synthetic demo {clip.demo.name} -> task {task}: {clip.n_steps} control steps "
-          f"({time.time() - t:.1f} s, ARCTIC layout under {out / 'demos'})")
+    if args.root:
+        root, fmt = args.root, args.format
+    else:
+        root, fmt = str(out / "demos"), "arctic"
+        write_arctic(out / "demos", sequences=["s01/box_use_01"], seed=0)
+    clip, scene = load_task_scene(task, root, fmt, hand)
+    where = f"{scene.meta['source']['format']} folder {root}" if args.root else f"ARCTIC layout under {out / 'demos'}"
+    print(f"\n[2/6] {'demo' if args.root else 'synthetic demo'} {clip.demo.name} -> task {task}: {clip.n_steps} "
+          f"control steps ({time.time() - t:.1f} s, {where}; object {scene.meta['object'].get('source', 'built-in')}, "
+          f"support {'none (table)' if scene.meta['support'] is None else scene.meta['support']['top']})")
     t = time.time()
-    scene = build_scene("allegro", "box")
     ref = retarget(scene, clip)
-    path = ref.save(out / "references" / f"allegro__{task}.npz")
+    path = ref.save(out / "references" / f"{hand}__{task}.npz")
     m = ref.metrics
-    print(f"[3/6] retargeted to allegro in {time.time() - t:.1f} s: fingertip error {m['fingertip_err_mm_mean']:.1f} mm "
+    print(f"[3/6] retargeted to {hand} in {time.time() - t:.1f} s: fingertip error {m['fingertip_err_mm_mean']:.1f} mm "
           f"mean, penetration <= {m['penetration_mm_max']:.1f} mm -> {path}")
     from fold_warp.sim.batch import resolve_device
 
@@ -366,7 +429,7 @@ def cmd_quickstart(args):
     t = time.time()
     res = {}
     for st in ("imitator", "encoder", "residual"):
-        cfg = TrainConfig(hand="allegro", task=task, root=str(out / "demos"), run_dir=str(out / "train" / st),
+        cfg = TrainConfig(hand=hand, task=task, root=str(root), run_dir=str(out / "train" / st), format=fmt or "",
                           preset="quickstart", device=args.device, overrides={"encoder.samples_per_step": 1})
         latest = Path(cfg.run_dir) / "checkpoints" / "latest.pt"
         summary = Path(cfg.run_dir) / "summary.json"
@@ -487,7 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "residual-nofield", "pipeline"])
     tr.add_argument("--hand", default="allegro")
     tr.add_argument("--task", required=True)
-    tr.add_argument("--root", required=True)
+    _add_demo_args(tr, loader_opts=False)
     tr.add_argument("--preset", default="quickstart", help="configs/train/<preset>.yaml: paper, quickstart, or a path")
     tr.add_argument("--run-dir", required=True)
     tr.add_argument("--epochs", type=int, default=None, help="override the preset's budget (for chunked runs: "
@@ -499,7 +562,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--distributed", action="store_true",
                     help="under torchrun: one process per GPU (gloo on CPU), gradients all-reduced")
     tr.add_argument("overrides", nargs="*", help="key=value preset overrides, e.g. ppo.lr=1e-4 ppo.num_envs=64")
-    tr.set_defaults(func=cmd_train)
+    tr.set_defaults(func=_train_checked)
 
     ev = sub.add_parser("evaluate", help="zero-assistance evaluation of a trained run (eval.json)")
     ev.add_argument("--run-dir", required=True)
@@ -520,12 +583,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser("sweep", help="a hand x task x method grid of runs, resumable, then the report")
     sw.add_argument("--grid", required=True, help="configs/sweeps/<name>.yaml")
-    sw.add_argument("--root", required=True, help="demo root")
+    _add_demo_args(sw, "demo source folder for every task of the grid (format from its layout)", loader_opts=False,
+                   root_required=True)
     sw.add_argument("--device", default=None)
     sw.add_argument("--parallel", type=int, default=1, help="cells at a time, one GPU each")
     sw.add_argument("--gpus", default=None, help="GPU ids for --parallel (default 0..K-1)")
     sw.add_argument("--no-eval", action="store_true")
-    sw.set_defaults(func=cmd_sweep)
+    sw.set_defaults(func=_sweep_checked)
 
     pr = sub.add_parser("profile", help="per-stage timings").add_subparsers(dest="sub", required=True)
     pf = pr.add_parser("field", help="force-field pipeline per control step")
@@ -533,7 +597,8 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--anchors", type=int, default=256)
     pf.add_argument("--hand", default="allegro")
     pf.add_argument("--task", default="box-30-230-s01-use_01")
-    pf.add_argument("--root", default=None, help="demo root (default: synthesise the task's sequence)")
+    _add_demo_args(pf, "demo source folder (default: the task YAML's, else synthesise the task's sequence)",
+                   loader_opts=False)
     pf.add_argument("--repeats", type=int, default=10)
     pf.add_argument("--device", default=None)
     pf.add_argument("--json", action="store_true")
@@ -541,7 +606,8 @@ def build_parser() -> argparse.ArgumentParser:
     pt = pr.add_parser("train", help="stage-2 training per control step: physics, field, encoder, policy, PPO")
     pt.add_argument("--hand", default="allegro")
     pt.add_argument("--task", default="box-30-230-s01-use_01")
-    pt.add_argument("--root", default=None, help="demo root (default: synthesise the task's sequence)")
+    _add_demo_args(pt, "demo source folder (default: the task YAML's, else synthesise the task's sequence)",
+                   loader_opts=False)
     pt.add_argument("--nworld", type=int, default=256)
     pt.add_argument("--steps", type=int, default=16)
     pt.add_argument("--nvtx", action="store_true", help="NVTX ranges per section (Nsight Systems)")
@@ -551,6 +617,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     q = sub.add_parser("quickstart", help="run the whole pipeline on the embedded synthetic default")
     q.add_argument("--out", default="runs/quickstart")
+    _add_demo_args(q, "run on this demo source instead of the synthetic default (with --task)", loader_opts=False)
+    q.add_argument("--task", default=None, help="with --root: the task (default box-30-230-s01-use_01)")
+    q.add_argument("--hand", default="allegro")
     q.add_argument("--device", default=None)
     q.set_defaults(func=cmd_quickstart)
     return p

@@ -16,19 +16,19 @@ import numpy as np
 
 
 def field_setup(hand: str = "allegro", task: str = "box-30-230-s01-use_01", nanchor: int = 256,
-                root: str | Path | None = None, seed: int = 0, progress: bool = False):
-    """(scene, clip, reference) for the profiling states; synthesises the demo when `root` is None."""
-    from fold_warp.data.clips import load_clip, load_task
+                root: str | Path | None = None, seed: int = 0, progress: bool = False, format: str | None = None):
+    """(scene, clip, reference) for the profiling states; synthesises the demo when neither `root`
+    nor the task YAML names a demo source."""
+    from fold_warp.data.clips import load_task
     from fold_warp.data.synthetic import write_arctic
     from fold_warp.retarget import retarget
-    from fold_warp.sim.scene import build_scene
+    from fold_warp.sim.scene import load_task_scene
 
     t = load_task(task)
-    if root is None:
-        root = Path(tempfile.mkdtemp(prefix="fold_profile_"))
+    if root is None and not t.root:
+        root, format = Path(tempfile.mkdtemp(prefix="fold_profile_")), "arctic"
         write_arctic(root, sequences=[t.sequence], seed=seed)
-    clip = load_clip(t, root)
-    scene = build_scene(hand, t.object, n_anchors=nanchor)
+    clip, scene = load_task_scene(t, root, format, hand, n_anchors=nanchor)
     return scene, clip, retarget(scene, clip, progress=progress)
 
 
@@ -86,11 +86,11 @@ def time_field(ff, repeats: int = 10, graph: bool = True) -> dict:
 
 
 def profile_field(hand: str, task: str, nworld: int, nanchor: int, device: str | None, repeats: int = 10,
-                  root=None) -> dict:
+                  root=None, format: str | None = None) -> dict:
     from fold_warp.sim.batch import resolve_device
 
     device = resolve_device(device)
-    scene, clip, ref = field_setup(hand, task, nanchor, root)
+    scene, clip, ref = field_setup(hand, task, nanchor, root, format=format)
     ff = make_field(scene, clip, ref, nworld, device)
     res = time_field(ff, repeats)
     res.update(hand=hand, task=task, nworld=nworld, anchors=nanchor, device=device, device_name=_device_name(device))
@@ -108,7 +108,7 @@ def _device_name(device: str) -> str:
 
 
 def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | None, root=None, nvtx: bool = False,
-                  hidden=(512, 256, 128)) -> dict:
+                  hidden=(512, 256, 128), format: str | None = None) -> dict:
     """Per-stage time per control step of stage-2 training: the environment's sections (VOC,
     physics, contact statistics, the field's own stages, the encoder, rewards/observations,
     resets), policy inference and the PPO update (its time divided by the rollout horizon)."""
@@ -122,7 +122,7 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
     from fold_warp.sim.env import EnvConfig, FoldEnv
 
     device = resolve_device(device)
-    scene, clip, ref = field_setup(hand, task, 256, root)
+    scene, clip, ref = field_setup(hand, task, 256, root, format=format)
     env = FoldEnv(scene, clip, ref, nworld, device, EnvConfig(mode="residual", random_start=True))
     env.latent_fn = field_latent_fn(FieldEncoder().to(env.tdev))
     obs = env.observations()

@@ -228,8 +228,9 @@ class ArticulatedObject:
         order = rng.permutation(len(pos))[:n]
         return Anchors(pos=pos[order], normal=-nrm[order], part=lab[order])
 
-    def add_to_body(self, parent, prefix: str = "") -> None:
-        """Add the object's bodies (free root + hinged top) under an MjSpec body or frame."""
+    def add_to_body(self, parent, prefix: str = "", spec=None) -> None:
+        """Add the object's bodies (free root + hinged top) under an MjSpec body or frame (`spec`, the
+        MjSpec owning `parent`, is needed by objects with mesh assets only)."""
         import mujoco
 
         def add_geoms(body, prims, mass, rgba, part_name):

@@ -6,16 +6,14 @@ from fold_warp.data.dexmachina import load_dexmachina
 from fold_warp.errors import DataError
 
 
-def load_demo(root, seq: str, format: str = "arctic", **kw) -> Demo:
-    """`format` 'arctic': `root` holds raw_seqs/ and meta/; 'dexmachina': `root` holds sNN/<seq>.npy."""
-    from pathlib import Path
+def load_demo(root, seq: str, format: str | None = None, **kw) -> Demo:
+    """`format` 'arctic': `root` holds raw_seqs/ and meta/; 'dexmachina': `root` holds
+    processed/sNN/<seq>.npy or sNN/<seq>.npy (object models beside); None: detected from the folder."""
+    from fold_warp.data.source import resolve_source
 
-    if format == "arctic":
-        return load_arctic(root, seq, **kw)
-    if format == "dexmachina":
-        sid, name = seq.split("/") if "/" in seq else ("", seq)
-        return load_dexmachina(Path(root) / sid / f"{name}.npy", **kw)
-    raise DataError(f"demo format {format!r}: expected 'arctic' or 'dexmachina'")
+    if format is not None and format not in ("arctic", "dexmachina"):
+        raise DataError(f"demo format {format!r}: expected 'arctic' or 'dexmachina'")
+    return resolve_source(root, format, **kw).load_demo(seq)
 
 
 __all__ = ["Demo", "HandTrack", "load_arctic", "load_dexmachina", "load_demo", "load_vtemplate"]

@@ -3,7 +3,9 @@
 A task name like ``box-30-230-s01-use_01`` means sequence ``s01/box_use_01`` of the object ``box``,
 source frames [30, 230). The paper's tasks live in ``configs/tasks/<name>.yaml`` (DexMachina
 comparison, the ablation's Notebook-147, the five complete CHORD sequences); any other name of that
-form is parsed directly, so every clip resolves against any demo root, synthetic or real.
+form is parsed directly, so every clip resolves against any demo root, synthetic or real. A YAML may
+name its demo source (``root:``, ``format:``) and a support footprint (``support:``); see
+`fold_warp.data.source` for how a source is resolved.
 
 Resampling: the 30 Hz demonstration is sampled at the control rate (60 Hz by default; a
 ``motion_speed`` below 1 plays it slower): positions, articulation and keypoints linearly, rotations
@@ -36,6 +38,9 @@ class Task:
     label: str = ""
     group: str = "custom"
     motion_speed: float = 1.0
+    root: str = ""  # demo folder (relative to the YAML's folder); the command line's --root wins
+    format: str = ""  # 'arctic' or 'dexmachina'; empty: the command line's, else detected from the folder
+    support: dict | None = None  # optional support footprint: {center: [x, y], size: [sx, sy]} (m, world)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -84,6 +89,17 @@ def load_task(name_or_path: str | Path) -> Task:
     if missing:
         raise DataError(f"{p}: missing keys {missing}")
     raw.pop("source_frames", None)
+    if raw.get("root"):
+        r = Path(str(raw["root"])).expanduser()
+        raw["root"] = str(r if r.is_absolute() else (p.parent / r))
+    if raw.get("format") and raw["format"] not in ("arctic", "dexmachina"):
+        raise DataError(f"{p}: format {raw['format']!r}; expected 'arctic' or 'dexmachina'")
+    sup = raw.get("support")
+    if sup is not None:
+        ok = isinstance(sup, dict) and set(sup) <= {"center", "size"} and all(
+            isinstance(sup.get(k), (list, tuple)) and len(sup[k]) == 2 for k in ("center", "size"))
+        if not ok or not min(sup["size"]) > 0:
+            raise DataError(f"{p}: support {sup!r}; expected {{center: [x, y], size: [sx, sy]}} in metres, sizes > 0")
     t = Task(**raw)
     if t.end is not None and t.end <= t.start:
         raise DataError(f"{p}: end {t.end} must be after start {t.start}")
@@ -187,9 +203,12 @@ def make_clip(demo: Demo, task: Task, rate_hz: float = 60.0) -> Clip:
     return resample(demo.crop(task.start, end), task, rate_hz)
 
 
-def load_clip(task: str | Task, root: str | Path, format: str = "arctic", rate_hz: float = 60.0, **loader_kw) -> Clip:
-    """Resolve a task against a demo root (ARCTIC layout or DexMachina folder) and resample it."""
-    from fold_warp.data import load_demo
+def load_clip(task: str | Task, root: str | Path | None = None, format: str | None = None, rate_hz: float = 60.0,
+              **loader_kw) -> Clip:
+    """Resolve a task against a demo source and resample it: `root`/`format` (None: the task YAML's,
+    the format detected from the folder; see `fold_warp.data.source`)."""
+    from fold_warp.data.source import resolve_source
 
     task = task if isinstance(task, Task) else load_task(task)
-    return make_clip(load_demo(root, task.sequence, format=format, **loader_kw), task, rate_hz)
+    source = resolve_source(root, format, task, **loader_kw)
+    return make_clip(source.load_demo(task.sequence), task, rate_hz)

@@ -3,8 +3,10 @@
 Read: ``world_coord`` joints.left/right (T, 21, 3) m and, when present, contact_links_left/right
 (T, 16, 4): world xyz + part id (1 = top, 2 = bottom, 0 = none); ``params`` obj_trans (m),
 obj_quat (wxyz; obj_rot axis-angle is used when obj_quat is absent), obj_arti (rad). DexMachina's
-clips carry no meshes: the part meshes come from `vtemplate_dir` (an ARCTIC template folder) or
-from the built-in object of the same name.
+clips carry no meshes: the part meshes come from `object_dir` (DexMachina's object folder
+``<obj>/``: ``{top,bottom}_watertight_tiny.obj`` in metres, or the meshes its URDF names), from
+`vtemplate_dir` (an ARCTIC template folder) or from the built-in object of the same name.
+`fold_warp.data.source.DemoSource` passes `object_dir` when the folder beside the clips has one.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from fold_warp.data.demo import SIDES, Demo, HandTrack, check_array, check_metre
 from fold_warp.errors import DataError
 
 
-def load_dexmachina(path: str | Path, vtemplate_dir: str | Path | None = None, fps: float | None = None) -> Demo:
+def load_dexmachina(path: str | Path, vtemplate_dir: str | Path | None = None, fps: float | None = None,
+                    object_dir: str | Path | None = None) -> Demo:
     from scipy.spatial.transform import Rotation
 
     path = _need(Path(path), "DexMachina clip")
@@ -43,7 +46,9 @@ def load_dexmachina(path: str | Path, vtemplate_dir: str | Path | None = None, f
             raise DataError(f"{path}: joints.{side} has {len(j)} frames, obj_trans has {T}")
         hands[side] = HandTrack(wrist_pos=j[:, 0].copy(), wrist_rot=wrist_frames_from_joints(j), joints=j)
     obj_name = str(params.get("obj_name") or path.stem.split("_")[0])
-    if vtemplate_dir is not None:
+    if object_dir is not None:
+        parts = _object_dir_parts(Path(object_dir))
+    elif vtemplate_dir is not None:
         parts = load_vtemplate(vtemplate_dir)
     else:
         from fold_warp.assets.objects import OBJECTS, PART_BOTTOM, PART_TOP
@@ -71,3 +76,18 @@ def load_dexmachina(path: str | Path, vtemplate_dir: str | Path | None = None, f
             demo.hands[side].contact_links = contacts_world_to_part(demo, c, f"{path} {key}")
     demo.validate()
     return demo
+
+
+def _object_dir_parts(folder: Path) -> dict:
+    """Part meshes (metres, object frame) of a DexMachina object folder."""
+    from fold_warp.assets.demo_objects import _parse_urdf, _read_mesh, find_part_mesh
+    from fold_warp.errors import AssetError
+
+    try:
+        u = _parse_urdf(folder / f"{folder.name}.urdf")
+        out = {}
+        for name, link in (("top", u["child"]), ("bottom", u["parent"])):
+            out[name] = _read_mesh(find_part_mesh(folder, u["links"].get(link, {}), name))
+    except AssetError as e:
+        raise DataError(str(e)) from e
+    return out

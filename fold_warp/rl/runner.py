@@ -47,6 +47,7 @@ class TrainConfig:
     imitator_run: str | None = None  # residual: the stage-1 run folder (default: <run_dir>/../imitator)
     encoder_run: str | None = None  # residual: the encoder run folder (default: <run_dir>/../encoder)
     overrides: dict = field(default_factory=dict)
+    format: str = ""  # demo format ('arctic', 'dexmachina'); empty: the task YAML's, else detected from root
     distributed: bool = False  # torchrun: one process per GPU (gloo on CPU), see fold_warp.rl.distributed
 
 
@@ -117,14 +118,15 @@ class Logger:
 
 
 def _setup(config: TrainConfig, stage: str):
-    from fold_warp.data.clips import load_clip
+    from fold_warp.data.clips import load_task
     from fold_warp.retarget import cached_retarget
-    from fold_warp.sim.scene import build_scene
+    from fold_warp.sim.scene import load_task_scene
 
-    if not config.root:
-        raise TrainError("training needs --root: a demo root (ARCTIC layout; `fold-warp demo synth` makes one)")
-    clip = load_clip(config.task, config.root)
-    scene = build_scene(config.hand, clip.task.object)
+    task = load_task(config.task)
+    if not (config.root or task.root):
+        raise TrainError("training needs --root: a demo root (ARCTIC layout or DexMachina folder; `fold-warp demo "
+                         "synth` makes one), or a task YAML naming one (root:)")
+    clip, scene = load_task_scene(task, config.root or None, config.format or None, config.hand)
     cache = Path(config.run_dir).parent / "cache"
     ref = cached_retarget(scene, clip, cache)
     return scene, clip, ref

@@ -1,8 +1,16 @@
 """Bimanual scene: two floating robot hands + an articulated object + a table, via mujoco.MjSpec.
 
 Names carry the prefixes ``lh_``, ``rh_`` and ``obj_``. Control runs at 60 Hz with 2 physics
-substeps (timestep 1/120 s). Hands collide with the object and the table, never with themselves or
-each other (contype/conaffinity bits); the object's two parts never collide (parent-child filter).
+substeps (timestep 1/120 s). Hands collide with the object, the table and the support, never with
+themselves or each other (contype/conaffinity bits); the object's two parts never collide
+(parent-child filter).
+
+`load_task_scene` is the one place that turns a task and a demo source into (clip, scene) for
+retargeting, the environment, training and evaluation: the object is the demo source's own model
+when it has one (`fold_warp.assets.demo_objects`), else the built-in object of that name; when the
+clip's object does not start on the table (z = 0), a fixed ``support`` box is placed under its first
+frame (top = the object's lowest point at frame 0, footprint = the object's there plus a margin, or
+the task's `support`), the hands' home pose is raised with it, and ``scene.meta`` records both.
 """
 
 from __future__ import annotations
@@ -27,6 +35,53 @@ _HOME_WRIST = {
     "right": (np.array([0.3, -0.2, 0.25]), np.array([[-1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]]).T),
     "left": (np.array([-0.3, -0.2, 0.25]), np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]).T),
 }
+
+
+TABLE_CLEARANCE = 0.01  # m: a clip whose object starts lower than this above z = 0 rests on the table
+SUPPORT_MARGIN = 0.01  # m added around the object's footprint
+SUPPORT_THICKNESS = 0.1  # m (DexMachina's support box is 0.1 m thick)
+
+
+@dataclass(frozen=True)
+class Support:
+    """A fixed box the clip's object rests on at its first frame (world frame, m)."""
+
+    top: float  # z of the top face
+    center: tuple  # (x, y)
+    size: tuple  # (sx, sy) full extents
+    thickness: float = SUPPORT_THICKNESS
+    origin: str = ""  # how it was decided
+
+    def to_dict(self) -> dict:
+        return {"top": round(float(self.top), 6), "center": [round(float(c), 6) for c in self.center],
+                "size": [round(float(c), 6) for c in self.size], "thickness": round(float(self.thickness), 6),
+                "origin": self.origin}
+
+
+def object_world_points(obj, pos, quat, alpha) -> np.ndarray:
+    """Both parts' surface-mesh vertices in the world for one object state."""
+    from fold_warp.data.demo import hinge_rot
+    from fold_warp.geometry import quat_to_mat
+
+    R = quat_to_mat(np.asarray(quat, np.float64))
+    top = np.asarray(obj.part_mesh(0).vertices) @ (R @ hinge_rot(alpha)).T
+    bottom = np.asarray(obj.part_mesh(1).vertices) @ R.T
+    return np.concatenate([top, bottom]) + np.asarray(pos, np.float64)
+
+
+def support_for_clip(obj, clip, footprint: dict | None = None) -> Support | None:
+    """The support under the clip's first frame, or None when the object starts on the table."""
+    v = object_world_points(obj, clip.object_pos[0], clip.object_quat[0], clip.articulation[0])
+    low = float(v[:, 2].min())
+    if low < TABLE_CLEARANCE:
+        return None
+    if footprint:
+        c, sz, origin = tuple(footprint["center"]), tuple(footprint["size"]), "task support footprint"
+    else:
+        lo, hi = v[:, :2].min(0) - SUPPORT_MARGIN, v[:, :2].max(0) + SUPPORT_MARGIN
+        c, sz, origin = tuple((lo + hi) / 2), tuple(hi - lo), "object footprint at frame 0"
+    return Support(top=low, center=c, size=sz, thickness=min(SUPPORT_THICKNESS, low),
+                   origin=f"top = lowest object point at frame 0; {origin}")
 
 
 @dataclass
@@ -105,8 +160,11 @@ def _wrist_euler(rot: np.ndarray) -> np.ndarray:
 
 def build_scene(hand: str = "allegro", obj: str | ArticulatedObject = "box", *, n_anchors: int = 256,
                 anchor_seed: int = 0, hand_mjcf: str | Path | None = None,
-                hand_spec: str | Path | None = None) -> Scene:
-    """Compose and compile the scene. `hand` names a built-in hand unless `hand_mjcf` is given."""
+                hand_spec: str | Path | None = None, support: Support | None = None,
+                home_object: tuple | None = None) -> Scene:
+    """Compose and compile the scene. `hand` names a built-in hand unless `hand_mjcf` is given.
+    `support` adds a fixed box (and raises the hands' home pose to its top); `home_object`
+    (pos, quat wxyz, alpha) is the object's home state (default: resting closed on the table)."""
     import mujoco
 
     if (hand_mjcf is None) != (hand_spec is None):
@@ -127,6 +185,14 @@ def build_scene(hand: str = "allegro", obj: str | ArticulatedObject = "box", *, 
     table.size, table.pos = [0.6, 0.5, 0.02], [0.0, 0.0, -0.02]
     table.contype, table.conaffinity, table.condim = 1, 3, 3
     table.rgba = [0.8, 0.75, 0.65, 1.0]
+    if support is not None:
+        sup = spec.worldbody.add_geom()
+        sup.name, sup.type = "support", mujoco.mjtGeom.mjGEOM_BOX
+        sup.size = [support.size[0] / 2, support.size[1] / 2, support.thickness / 2]
+        sup.pos = [support.center[0], support.center[1], support.top - support.thickness / 2]
+        sup.contype, sup.conaffinity, sup.condim = 1, 3, 3
+        sup.friction = [0.8, 0.005, 0.0001]
+        sup.rgba = [0.55, 0.5, 0.45, 1.0]
     light = spec.worldbody.add_light()
     light.pos, light.dir = [0, -0.5, 1.5], [0, 0.3, -1]
 
@@ -140,7 +206,7 @@ def build_scene(hand: str = "allegro", obj: str | ArticulatedObject = "box", *, 
         spec.attach(hspec, prefix=PREFIX[side], frame=frame)
         infos[side] = info
     obj_frame = spec.worldbody.add_frame()
-    obj.add_to_body(obj_frame, prefix="obj_")
+    obj.add_to_body(obj_frame, prefix="obj_", spec=spec)
 
     try:
         model = spec.compile()
@@ -184,18 +250,25 @@ def build_scene(hand: str = "allegro", obj: str | ArticulatedObject = "box", *, 
     root_j = mujoco.mj_name2id(model, J, "obj_root")
     hinge_j = mujoco.mj_name2id(model, J, "obj_hinge")
     home = model.qpos0.copy()
-    b = obj.bounds()
-    home[model.jnt_qposadr[root_j]:model.jnt_qposadr[root_j] + 7] = [
-        -(b[0, 0] + b[1, 0]) / 2, -(b[0, 2] + b[1, 2]) / 2, obj.rest_height() + 1e-3,
-        np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0]
-    # lid slightly ajar: resting exactly on the hinge limit (distance 0) is a knife edge where C
-    # MuJoCo and MuJoCo-Warp may activate the limit one step apart
-    home[model.jnt_qposadr[hinge_j]] = obj.alpha_range[0] + 0.01
+    ra = model.jnt_qposadr[root_j]
+    if home_object is None:
+        b = obj.bounds()
+        home[ra:ra + 7] = [-(b[0, 0] + b[1, 0]) / 2, -(b[0, 2] + b[1, 2]) / 2, obj.rest_height() + 1e-3,
+                           np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0]
+        # lid slightly ajar: resting exactly on the hinge limit (distance 0) is a knife edge where C
+        # MuJoCo and MuJoCo-Warp may activate the limit one step apart
+        home[model.jnt_qposadr[hinge_j]] = obj.alpha_range[0] + 0.01
+    else:
+        pos, quat, alpha = home_object
+        home[ra:ra + 3], home[ra + 3:ra + 7] = pos, np.asarray(quat) / np.linalg.norm(quat)
+        lo_a, hi_a = obj.alpha_range
+        home[model.jnt_qposadr[hinge_j]] = float(np.clip(alpha, lo_a + 0.01, hi_a - 0.01))
+    lift = np.array([0.0, 0.0, support.top if support is not None else 0.0])
     ctrl = np.zeros(model.nu)
     for side, h in hands.items():
         if hand_mjcf is None:
             pos, rot = _HOME_WRIST[side]
-            home[h.wrist_qpos] = np.concatenate([pos, _wrist_euler(rot)])
+            home[h.wrist_qpos] = np.concatenate([pos + lift, _wrist_euler(rot)])
         ctrl[h.wrist_act] = home[h.wrist_qpos]
         for a in h.finger_act:
             j = model.actuator_trnid[a, 0]
@@ -203,12 +276,54 @@ def build_scene(hand: str = "allegro", obj: str | ArticulatedObject = "box", *, 
             home[model.jnt_qposadr[j]] = np.clip(0.0, lo_j, hi_j)
             ctrl[a] = home[model.jnt_qposadr[j]]
     anchors = obj.sample_anchors(n_anchors, anchor_seed)
+    describe = getattr(obj, "describe", None)
+    meta = {"object": describe() if describe else {"object": obj.name, "source": "built-in",
+                                                   "alpha_range": [float(a) for a in obj.alpha_range]},
+            "support": None if support is None else support.to_dict()}
     return Scene(spec=spec, model=model, hand_name=infos["right"].name, obj=obj, anchors=anchors, hands=hands,
                  obj_root_qpos=int(model.jnt_qposadr[root_j]), obj_root_dof=int(model.jnt_dofadr[root_j]),
                  obj_hinge_qpos=int(model.jnt_qposadr[hinge_j]), obj_hinge_dof=int(model.jnt_dofadr[hinge_j]),
                  obj_bodies={"bottom": mujoco.mj_name2id(model, B, "obj_bottom"),
                              "top": mujoco.mj_name2id(model, B, "obj_top")},
-                 home_qpos=home, home_ctrl=ctrl)
+                 home_qpos=home, home_ctrl=ctrl, meta=meta)
+
+
+def object_for_source(source, name: str, alpha_data=None) -> ArticulatedObject:
+    """The demo source's own model of object `name` when it has one, else the built-in object."""
+    model = source.object_model(name) if source is not None else None
+    if model is None:
+        return get_object(name)
+    from fold_warp.assets.demo_objects import load_demo_object
+
+    return load_demo_object(model[0], model[1], alpha_data)
+
+
+def load_task_scene(task, root=None, format: str | None = None, hand: str = "allegro", *, rate_hz: float = 60.0,
+                    n_anchors: int = 256, anchor_seed: int = 0, hand_mjcf=None, hand_spec=None, **loader_kw):
+    """(clip, scene) of a task on a demo source: the clip (`fold_warp.data.clips`), the object from the
+    source's own model (else built in), the support under the clip's first frame; the one place
+    retargeting, the environment, training, evaluation and profiling get them from."""
+    from fold_warp.data.clips import Task, load_task, make_clip
+    from fold_warp.data.source import resolve_source
+
+    task = task if isinstance(task, Task) else load_task(task)
+    source = resolve_source(root, format, task, **loader_kw)
+    clip = make_clip(source.load_demo(task.sequence), task, rate_hz)
+    obj = object_for_source(source, task.object, clip.articulation)
+    lo, hi = obj.alpha_range
+    if clip.articulation.min() < lo - 1e-6 or clip.articulation.max() > hi + 1e-6:
+        import warnings
+
+        warnings.warn(f"task {task.name}: articulation [{clip.articulation.min():.3f}, {clip.articulation.max():.3f}] "
+                      f"rad leaves the {obj.name} hinge range [{lo:.3f}, {hi:.3f}]", stacklevel=2)
+    support = support_for_clip(obj, clip, task.support)
+    home = None
+    if support is not None:
+        home = (clip.object_pos[0], clip.object_quat[0], float(clip.articulation[0]))
+    scene = build_scene(hand, obj, n_anchors=n_anchors, anchor_seed=anchor_seed, hand_mjcf=hand_mjcf,
+                        hand_spec=hand_spec, support=support, home_object=home)
+    scene.meta["source"] = source.describe()
+    return clip, scene
 
 
 def _is_descendant(model, body: int, root: int) -> bool:
