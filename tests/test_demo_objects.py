@@ -270,3 +270,41 @@ def test_synthetic_arctic_root_uses_builtin_then_template(tmp_path, monkeypatch)
     (tpl).mkdir()
     with pytest.raises(Exception, match="object_vtemplates"):
         load_template_object(tpl)
+
+
+@needs_real
+def test_cli_env_check_on_the_real_folder(tmp_path, capsys):
+    import json
+
+    from fold_warp.cli import main
+
+    rc = main(["env", "check", "--root", str(REAL), "--format", "dexmachina", "--task", "ketchup-30-130-s01-use_01",
+               "--hand", "inspire", "--nworld", "2", "--steps", "20", "--device", "cpu", "--cache-dir",
+               str(tmp_path), "--json"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["object"].endswith("ketchup") and 0.93 < res["support_top_m"] < 0.97
+    assert res["nan_worlds"] == 0 and res["voc_pos_err_cm"] < 1.5
+
+
+@needs_real
+def test_cli_train_tiny_on_the_real_folder(tmp_path, capsys):
+    """`train` on DexMachina's folder as it is, format from its layout (no --format)."""
+    import json
+
+    from fold_warp.cli import main
+
+    rc = main(["train", "imitator", "--root", str(REAL), "--task", "ketchup-30-130-s01-use_01", "--hand", "inspire",
+               "--run-dir", str(tmp_path / "imitator"), "--device", "cpu", "--epochs", "1", "ppo.num_envs=4",
+               "--json"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    res = json.loads(out[out.index("{"):])
+    assert res["epochs"] == 1 and res["env_steps"] > 0
+
+
+def test_quickstart_task_needs_root(capsys):
+    from fold_warp.cli import main
+
+    assert main(["quickstart", "--task", "box-30-230-s01-use_01"]) == 2
+    assert "needs --root" in capsys.readouterr().err
