@@ -1,0 +1,502 @@
+"""Run folders a researcher can trust: atomic checkpoint writes, named errors for unreadable
+checkpoints with an explicit fallback, one writer per run folder, the saved settings compared
+before a resume writes anything, and a run record (``scalars.jsonl``, ``summary.json``) that a
+resume leaves equal to an uninterrupted run's.
+
+A run folder (``fold_warp.rl.runner.train``) holds:
+
+- ``.lock``: the writer's pid, host and start time while it runs (``flock``: released by the
+  kernel when the process ends, however it ends; content left behind names a killed writer);
+- ``config.yaml``: stage, the ``TrainConfig`` fields, the effective preset (overrides applied),
+  and the absolute paths / device type the run was started with;
+- ``checkpoints/``: ``latest.pt`` and ``epoch_NNNNNN.pt`` (every ``checkpoint_every`` epochs and at
+  the end), ``policy.pt`` (final), ``best.pt`` (the selected policy);
+- ``scalars.jsonl`` (one JSON object per epoch), ``tb/`` (TensorBoard), ``summary.json`` (written
+  when the run finishes; removed when a resume starts training again).
+
+Every file is valid JSON/YAML/torch: non-finite numbers are written as ``null``.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import math
+import os
+import random
+import re
+import socket
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fold_warp.errors import FoldError
+
+
+class TrainError(FoldError):
+    """A training run cannot start or continue (missing inputs, incompatible checkpoint)."""
+
+
+class CheckpointError(TrainError):
+    """A checkpoint is missing, truncated or not a training checkpoint."""
+
+
+class RunLockedError(TrainError):
+    """Another process is writing the run folder."""
+
+
+class ConfigMismatchError(TrainError):
+    """A resume asked for settings that differ from the run's saved config.yaml."""
+
+
+LOCK_NAME = ".lock"
+LAST_GOOD_FLAG = "--resume-from-last-good"
+OVERRIDE_FLAG = "--override-config"
+
+# The settings a resume may change, and only with --override-config: the epoch budget (names as the
+# CLI spells them: `--epochs` is TrainConfig.epochs, the rest are preset keys). Each leaves what the
+# run has done so far valid and only decides how long it goes on (or how often it checkpoints).
+# Every other setting changes the experiment, or the checkpoint no longer fits it, and a difference
+# is refused even with the flag: start a new run for it.
+RESUME_SAFE_KEYS = ("--epochs", "epochs.*", "after_zero_epochs", "checkpoint_every")
+# The flag also accepts a preset key the saved config does not have at all: a setting the code added
+# after the run began (the run ran with the code's built-in value then); it is named in the note and
+# recorded in config.yaml. A key the run had, changed, is refused as above.
+
+# TrainConfig fields that are not compared on resume: the folder itself (a run may be moved), where
+# it runs (the device *type* is compared: a CPU generator state does not load into a CUDA one;
+# cuda:0 -> cuda:1 is fine), the process count (checked against the checkpoint's world size) and
+# the raw override strings (their effect is compared, key by key, in the effective preset).
+_NOT_COMPARED = ("run_dir", "device", "distributed", "overrides")
+
+# files a run writes; a folder holding any of them holds a run
+RUN_MARKERS = ("config.yaml", "summary.json", "scalars.jsonl", "encoder.pt")
+
+
+# ------------------------------------------------------------------ atomic writes, RNG states
+def _fsync_dir(d: Path) -> None:
+    try:
+        fd = os.open(d, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_save(obj, path) -> None:
+    """torch.save to `path.tmp`, fsync, rename over `path`: a reader (or a crash) sees the old file
+    or the new one, never a partial one."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def atomic_write_text(path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def rng_state() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate(),
+            "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None}
+
+
+def set_rng_state(s: dict) -> None:
+    # RNG states are CPU ByteTensors whatever device the run uses (a checkpoint loaded with a CUDA
+    # map_location would have moved them, and set_state then refuses them)
+    torch.set_rng_state(s["torch"].cpu())
+    np.random.set_state(s["numpy"])
+    random.setstate(s["python"])
+    if s.get("cuda") is not None and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all([x.cpu() for x in s["cuda"]])
+
+
+# ------------------------------------------------------------------ JSON records
+def json_safe(x, finite: bool = True):
+    """Plain JSON/YAML values: numpy/torch scalars and arrays, tuples and paths -> Python; with
+    `finite`, non-finite floats -> None (strict JSON has no NaN)."""
+    if isinstance(x, dict):
+        return {str(k): json_safe(v, finite) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v, finite) for v in x]
+    if isinstance(x, (torch.Tensor, np.ndarray)):
+        return json_safe(x.tolist(), finite)
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) or not finite else None
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def write_json(path, obj) -> dict:
+    """Atomically write `obj` as strict JSON (NaN/inf -> null); returns what was written."""
+    clean = json_safe(obj)
+    atomic_write_text(path, json.dumps(clean, indent=2, allow_nan=False) + "\n")
+    return clean
+
+
+def read_json(path):
+    """A JSON file or None when it is missing or unreadable."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def trim_scalars(path, epoch: int) -> int:
+    """Keep the lines of `scalars.jsonl` for epochs before `epoch` (a checkpoint of epoch k holds
+    epochs 0..k-1); drops later and torn lines. Returns how many lines were dropped."""
+    path = Path(path)
+    if not path.exists():
+        return 0
+    keep, dropped = [], 0
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+            ok = int(rec["epoch"]) < epoch
+        except (ValueError, KeyError, TypeError):
+            ok = False
+        if ok:
+            keep.append(line)
+        else:
+            dropped += 1
+    if dropped:
+        atomic_write_text(path, "".join(x + "\n" for x in keep))
+    return dropped
+
+
+# ------------------------------------------------------------------ the run-folder lock
+def _read_holder(fd) -> dict | None:
+    try:
+        raw = os.pread(fd, 4096, 0)
+    except OSError:
+        return None
+    if not raw.strip():
+        return None
+    try:
+        h = json.loads(raw)
+        return h if isinstance(h, dict) else {"raw": raw.decode(errors="replace")}
+    except ValueError:
+        return {"raw": raw.decode(errors="replace").strip()}
+
+
+def _describe(h: dict) -> str:
+    if "pid" not in h:
+        return repr(h.get("raw", h))
+    since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(h["started"])) if "started" in h else "?"
+    return f"pid {h['pid']} on {h.get('host', '?')} (since {since})"
+
+
+class RunLock:
+    """An exclusive ``flock`` on ``<run>/.lock`` for the run's life; the file names the holder.
+
+    The kernel drops the lock when the holder exits, however it exits (kill -9 included), so a
+    lock never outlives its process; a ``.lock`` that still names a pid when it is acquired was
+    left by a writer that did not finish cleanly, and is reported (``stale``) and taken over.
+    """
+
+    def __init__(self, run_dir):
+        self.run = Path(run_dir)
+        self.path = self.run / LOCK_NAME
+        self.fd = None
+        self.stale = None
+        self.created = False  # the file did not exist before acquire()
+
+    def acquire(self, quiet: bool = False) -> "RunLock":
+        import fcntl
+
+        self.run.mkdir(parents=True, exist_ok=True)
+        self.created = not self.path.exists()
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = _read_holder(fd)
+                os.close(fd)
+                who = _describe(holder) if holder else "another process"
+                raise RunLockedError(f"{self.run} is in use by another training process: {who}; wait for it to "
+                                     f"finish (or stop it) or choose another --run-dir") from None
+            try:  # the file may have been removed and re-created between our open and flock
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        old = _read_holder(fd)
+        if old is not None:
+            self.stale = old
+            if not quiet:
+                print(f"note: {self.path} names {_describe(old)}, which no longer holds it (killed?); "
+                      f"taking it over", file=sys.stderr)
+        me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(),
+              "argv": " ".join(sys.argv)[:500]}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(me).encode(), 0)
+        os.fsync(fd)
+        self.fd = fd
+        return self
+
+    def release(self, remove: bool = False) -> None:
+        """Clear the holder record and unlock (``remove``: delete the file too, still holding it)."""
+        import fcntl
+
+        if self.fd is None:
+            return
+        try:
+            os.ftruncate(self.fd, 0)
+            if remove:
+                self.path.unlink(missing_ok=True)
+        finally:
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+# ------------------------------------------------------------------ checkpoints
+def epoch_files(ckdir) -> list:
+    """`epoch_NNNNNN.pt` files, newest epoch first."""
+    ckdir = Path(ckdir)
+    out = []
+    for p in ckdir.glob("epoch_*.pt"):
+        m = re.fullmatch(r"epoch_(\d+)\.pt", p.name)
+        if m:
+            out.append((int(m.group(1)), p))
+    return [p for _, p in sorted(out, reverse=True)]
+
+
+def load_checkpoint_file(path):
+    """Any torch file of a run, on the CPU; a missing or unreadable one is a CheckpointError naming it."""
+    path = Path(path)
+    if not path.exists():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # noqa: BLE001 - torch raises RuntimeError, EOFError, UnpicklingError, ...
+        why = (str(e).strip().splitlines() or [type(e).__name__])[0][:200]
+        raise CheckpointError(f"{path}: unreadable checkpoint (truncated or corrupt: {type(e).__name__}: {why})") from None
+
+
+def load_checkpoint(path) -> dict:
+    """A training checkpoint, on the CPU (move tensors to the device where they are used); a
+    missing, truncated or foreign file is a CheckpointError naming it."""
+    ck = load_checkpoint_file(path)
+    if not isinstance(ck, dict) or not {"epoch", "policy", "stage"} <= set(ck):
+        raise CheckpointError(f"{path}: not a training checkpoint (expected a dict with epoch, stage, policy)")
+    return ck
+
+
+def resume_checkpoint(run_dir, from_last_good: bool = False, quiet: bool = False):
+    """The checkpoint a resume continues from: ``latest.pt``; when it is missing or unreadable, the
+    newest readable ``epoch_*.pt`` only if `from_last_good` (else an error that names the broken
+    file, the readable one and the flag). Returns (path, checkpoint)."""
+    ckdir = Path(run_dir) / "checkpoints"
+    latest = ckdir / "latest.pt"
+    epochs = epoch_files(ckdir)
+    if not latest.exists() and not epochs:
+        raise CheckpointError(f"--resume: no checkpoint in {ckdir} (latest.pt missing): nothing to resume; "
+                              f"start the run without --resume (into a new --run-dir)")
+    try:
+        return latest, load_checkpoint(latest)
+    except CheckpointError as e:
+        first = e
+    broken = [str(first)]
+    for p in epochs:
+        try:
+            ck = load_checkpoint(p)
+        except CheckpointError as e:
+            broken.append(str(e))
+            continue
+        if not from_last_good:
+            raise CheckpointError(f"{first}; the newest readable checkpoint is {p} (epoch {ck['epoch']}): pass "
+                                  f"{LAST_GOOD_FLAG} to resume from it") from None
+        if not quiet:
+            print(f"note: {'; '.join(broken)}; resuming from {p} (epoch {ck['epoch']}, {LAST_GOOD_FLAG})",
+                  file=sys.stderr)
+        return p, ck
+    raise CheckpointError(f"{first}; and no readable epoch_*.pt in {ckdir} ({len(epochs)} tried): nothing to "
+                          f"resume from") from None
+
+
+# ------------------------------------------------------------------ config comparison
+def resolved_settings(train: dict, device_type: str | None = None) -> dict:
+    """What a run's paths and device resolve to: absolute demo root and stage-input folders (a
+    relative path means another folder from another working directory), and the device type."""
+    def absolute(p):
+        return str(Path(p).expanduser().resolve()) if p else p
+
+    if device_type is None:
+        dev = train.get("device")
+        device_type = ("cuda" if torch.cuda.is_available() else "cpu") if dev is None else str(dev).split(":")[0]
+    return {"root": absolute(train.get("root")), "imitator_run": absolute(train.get("imitator_run")),
+            "encoder_run": absolute(train.get("encoder_run")), "device": device_type}
+
+
+def _flatten(d, prefix, out) -> None:
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            _flatten(v, key + ".", out)
+        else:
+            out[key] = v
+
+
+def comparable(cfg: dict) -> dict:
+    """The settings of a config.yaml dump, flat, named as the CLI spells them (`--seed`,
+    `ppo.lr`)."""
+    out = {"stage": cfg.get("stage")}
+    for k, v in (cfg.get("train") or {}).items():
+        if k not in _NOT_COMPARED and k not in (cfg.get("resolved") or {}):
+            out["--" + k.replace("_", "-")] = v
+    for k, v in (cfg.get("resolved") or {}).items():
+        out["--" + k.replace("_", "-")] = v
+    _flatten(cfg.get("preset") or {}, "", out)
+    return out
+
+
+def _normalise(cfg: dict, train_defaults: dict | None = None) -> dict:
+    import yaml
+
+    cfg = yaml.safe_load(yaml.safe_dump(json_safe(cfg, finite=False), sort_keys=False))
+    if train_defaults:  # a TrainConfig field added after the run was saved: it ran with the default
+        cfg["train"] = {**json_safe(train_defaults, finite=False), **(cfg.get("train") or {})}
+    if "resolved" not in cfg:  # a config.yaml written before the resolved settings were recorded
+        cfg["resolved"] = resolved_settings(cfg.get("train") or {})
+    return cfg
+
+
+_UNSET = "<unset>"
+
+
+def config_differences(saved: dict, new: dict, train_defaults: dict | None = None) -> dict:
+    """{key: (saved, new)} for every setting that differs (`train_defaults`: the TrainConfig
+    defaults, for fields the saved config predates)."""
+    a, b = comparable(_normalise(saved, train_defaults)), comparable(_normalise(new))
+    return {k: (a.get(k, _UNSET), b.get(k, _UNSET)) for k in list(a) + [k for k in b if k not in a]
+            if a.get(k, _UNSET) != b.get(k, _UNSET)}
+
+
+def is_safe_key(key: str) -> bool:
+    return any(fnmatch.fnmatchcase(key, p) for p in RESUME_SAFE_KEYS)
+
+
+def _short(v) -> str:
+    s = v if isinstance(v, str) and v and " " not in v else json.dumps(v)
+    return s if len(s) <= 100 else s[:40] + "..." + s[-57:]  # paths differ at the end
+
+
+def check_resume_config(config_path, new: dict, override: bool = False, train_defaults: dict | None = None) -> dict:
+    """Compare the run's saved config.yaml with the settings of this resume, before anything is
+    written. Returns the accepted differences ({} when equal); raises ConfigMismatchError (one line
+    naming every differing key) otherwise."""
+    import yaml
+
+    config_path = Path(config_path)
+    if not config_path.exists():
+        raise ConfigMismatchError(f"{config_path} is missing: the settings of this run cannot be checked, so it "
+                                  f"cannot be resumed")
+    try:
+        saved = yaml.safe_load(config_path.read_text())
+    except yaml.YAMLError as e:
+        raise ConfigMismatchError(f"{config_path}: unreadable YAML ({str(e).splitlines()[0]})") from None
+    if not isinstance(saved, dict):
+        raise ConfigMismatchError(f"{config_path}: not a run config (expected a mapping)")
+    diff = config_differences(saved, new, train_defaults)
+    if not diff:
+        return {}
+    unsafe = [k for k in diff if not is_safe_key(k) and not (diff[k][0] == _UNSET and not k.startswith("-"))]
+    if override and not unsafe:
+        return diff
+    shown = [k for k in diff if k in unsafe] if override else list(diff)
+    parts = [f"{k} {_short(diff[k][0])} -> {_short(diff[k][1])}" for k in shown[:12]]
+    if len(shown) > 12:
+        parts.append(f"... and {len(shown) - 12} more ({', '.join(shown[12:])})")
+    safe = ", ".join(RESUME_SAFE_KEYS)
+    if override:
+        tail = f"{OVERRIDE_FLAG} allows only {safe}; start a new run for other settings"
+    elif unsafe:
+        tail = (f"a run continues with the settings it started with: resume with the saved ones, or start a new "
+                f"run ({OVERRIDE_FLAG} allows only {safe})")
+    else:
+        tail = f"pass {OVERRIDE_FLAG} to continue with the new value"
+    raise ConfigMismatchError(f"{config_path.parent}: this resume's settings differ from its config.yaml: "
+                              f"{', '.join(parts)} ({tail})")
+
+
+# ------------------------------------------------------------------ folder state
+def holds_run(run_dir) -> list:
+    """The run files in `run_dir` (empty: nothing a fresh start would overwrite)."""
+    run = Path(run_dir)
+    found = [m for m in RUN_MARKERS if (run / m).exists()]
+    ck = run / "checkpoints"
+    if ck.is_dir():
+        found += [f"checkpoints/{p.name}" for p in sorted(ck.glob("*.pt"))][:3]
+    return found
+
+
+def run_status(run_dir) -> str:
+    """'finished' (summary.json), 'interrupted' (a checkpoint, no summary), 'started' (run files but
+    no checkpoint), or 'empty'."""
+    run = Path(run_dir)
+    if read_json(run / "summary.json") is not None:
+        return "finished"
+    ck = run / "checkpoints"
+    if (ck / "latest.pt").exists() or epoch_files(ck):
+        return "interrupted"
+    return "started" if holds_run(run) else "empty"
+
+
+def clean_failed_start(run_dir) -> bool:
+    """After a fresh start failed before it recorded anything (no epoch logged, no checkpoint, no
+    encoder): remove what it wrote (config.yaml, tb/, field_dataset.npz, an empty checkpoints/).
+    Returns whether the folder is free of run files again."""
+    import shutil
+
+    run = Path(run_dir)
+    ck = run / "checkpoints"
+    if (run / "scalars.jsonl").exists() or (run / "encoder.pt").exists() or (ck.is_dir() and any(ck.glob("*.pt"))):
+        return False
+    for name in ("config.yaml", "field_dataset.npz", "summary.json"):
+        (run / name).unlink(missing_ok=True)
+    shutil.rmtree(run / "tb", ignore_errors=True)
+    if ck.is_dir():
+        for p in ck.glob("*.tmp"):
+            p.unlink(missing_ok=True)
+        try:
+            ck.rmdir()
+        except OSError:
+            pass
+    return True
