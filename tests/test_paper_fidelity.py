@@ -313,3 +313,22 @@ def test_latent_after_an_auto_reset_describes_the_new_state(env_setup):
     fresh = env.refresh_latent()
     torch.testing.assert_close(obs[:, -128:], fresh[:, -128:], atol=1e-5, rtol=0)
     torch.testing.assert_close(obs, fresh, atol=1e-5, rtol=0)
+
+
+def test_zero_assistance_probe_logs_the_learning_curve(stage1):
+    """`eval_every`: the current policy's zero-assistance rollout in scalars.jsonl; for a zero-init
+    residual after a critic-only epoch it is exactly the replay (the imitator on the dynamic object)."""
+    import json
+
+    from fold_warp.eval.evaluate import evaluate
+    from fold_warp.rl import train
+
+    base, kw, TrainConfig = stage1
+    ov = {**kw["overrides"], "eval_every": 1, "ppo.critic_warmup_epochs": 1}
+    train("residual", TrainConfig(run_dir=str(base / "probe" / "residual"), epochs=1, imitator_run=str(base / "imitator"),
+                                  encoder_run=str(base / "encoder"), **{**kw, "overrides": ov}), progress=False)
+    rows = [json.loads(x) for x in (base / "probe" / "residual" / "scalars.jsonl").read_text().splitlines()]
+    assert {"eval/sr", "eval/pos_cm", "eval/rot_deg", "eval/joint_deg"} <= set(rows[0])
+    res = evaluate(base / "probe" / "residual", episodes=1, device="cpu")
+    assert rows[0]["eval/sr"] == pytest.approx(res["replay"]["aggregate"]["sr"], abs=1e-6)
+    assert rows[0]["eval/pos_cm"] == pytest.approx(res["replay"]["aggregate"]["pos_cm"], rel=1e-4)

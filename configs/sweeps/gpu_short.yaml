@@ -8,4 +8,4 @@ methods: [fold, dexmachina]
 preset: paper
 run_root: runs/gpu_short
 overrides: {epochs.imitator: 100, epochs.encoder: 300, epochs.residual: 100, epochs.baseline: 100,
-            forced_zero_epoch: 60, after_zero_epochs: 40, checkpoint_every: 20, bc_warmstart_steps: 1000}
+            forced_zero_epoch: 60, after_zero_epochs: 40, checkpoint_every: 20, eval_every: 10, bc_warmstart_steps: 1000}

@@ -26,6 +26,7 @@ after_zero_epochs: 1500
 bc_warmstart_steps: 2000   # behaviour-cloning warm start of the imitator/baseline actor on the reference actions
 bc_warmstart_stages: [imitator]   # the DexMachina baseline is trained as DexMachina trains it (add `baseline` to warm-start it too)
 selection_window: 30   # episodes (run entirely at zero assistance) whose mean return selects best.pt
+eval_every: 50   # epochs between zero-assistance probes of the current policy (eval/sr, eval/pos_cm ... in scalars.jsonl); 0 = off
 checkpoint_every: 100
 residual_scale: 0.1
 append_field_latent: false   # baseline stage + true = the CHORD-style integration (field latent appended to the observation)

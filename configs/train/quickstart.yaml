@@ -28,6 +28,7 @@ forced_zero_epoch: 4
 bc_warmstart_steps: 300   # behaviour-cloning warm start of the imitator/baseline actor on the reference actions
 bc_warmstart_stages: [imitator]   # the DexMachina baseline is trained as DexMachina trains it (add `baseline` to warm-start it too)
 selection_window: 8   # episodes (run entirely at zero assistance) whose mean return selects best.pt
+eval_every: 0   # epochs between zero-assistance probes of the current policy (eval/sr, eval/pos_cm ... in scalars.jsonl); 0 = off
 checkpoint_every: 2
 residual_scale: 0.1
 append_field_latent: false   # baseline stage + true = the CHORD-style integration (field latent appended to the observation)
