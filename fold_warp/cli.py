@@ -275,16 +275,20 @@ def cmd_train(args):
     results = {}
     for st in stages:
         run_dir = str(Path(args.run_dir) / st) if args.stage == "pipeline" else args.run_dir
-        latest = Path(run_dir) / "checkpoints" / "latest.pt"
-        resume = args.resume and (latest.exists() or st == "encoder" and (Path(run_dir) / "encoder.pt").exists())
-        if args.stage == "pipeline" and (Path(run_dir) / "summary.json").exists() and args.resume:
-            results[st] = json.loads((Path(run_dir) / "summary.json").read_text())
-            if st == "encoder" or results[st].get("epochs", 0) >= (args.epochs or 0):
-                continue
+        resume = args.resume  # a single stage: --resume without a checkpoint is an error (train says so)
+        if args.stage == "pipeline" and args.resume:
+            from fold_warp.rl.checkpoint import run_status
+
+            # finished stages are skipped (train returns their summary once it has checked their settings),
+            # interrupted ones resumed, never-begun ones started; train prints which for the first two
+            if run_status(run_dir) == "empty":
+                print(f"{st}: {run_dir} never started: starting it", file=sys.stderr)
+                resume = False
         cfg = TrainConfig(hand=args.hand, task=args.task, root=args.root, run_dir=run_dir, preset=args.preset,
                           device=args.device, seed=args.seed, epochs=args.epochs, overrides=overrides,
                           distributed=args.distributed and st != "encoder")
-        results[st] = train(st, cfg, resume=bool(resume) and st != "encoder", progress=not args.json)
+        results[st] = train(st, cfg, resume=resume, progress=not args.json,
+                            from_last_good=args.resume_from_last_good, override_config=args.override_config)
     out = results if args.stage == "pipeline" else results[args.stage]
     print(json.dumps(out, indent=2, default=float))
 
@@ -555,7 +559,16 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--run-dir", required=True)
     tr.add_argument("--epochs", type=int, default=None, help="override the preset's budget (for chunked runs: "
                     "the total to reach, continued with --resume)")
-    tr.add_argument("--resume", action="store_true")
+    tr.add_argument("--resume", action="store_true",
+                    help="continue the run in --run-dir from its latest checkpoint (an error when it has none); "
+                         "its saved config.yaml must match this command's settings (pipeline: finished stages "
+                         "are skipped, interrupted ones resumed, new ones started)")
+    tr.add_argument("--resume-from-last-good", action="store_true",
+                    help="with --resume: when latest.pt is missing or unreadable, continue from the newest "
+                         "readable checkpoints/epoch_*.pt (without it that is an error)")
+    tr.add_argument("--override-config", action="store_true",
+                    help="with --resume: allow the epoch budget to differ from the saved config.yaml (the keys "
+                         "in fold_warp.rl.checkpoint.RESUME_SAFE_KEYS); other settings never change on resume")
     tr.add_argument("--device", default=None)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--json", action="store_true", help="no progress bar; print the summary as JSON")
