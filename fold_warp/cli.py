@@ -285,8 +285,8 @@ def cmd_train(args):
                 print(f"{st}: {run_dir} never started: starting it", file=sys.stderr)
                 resume = False
         cfg = TrainConfig(hand=args.hand, task=args.task, root=args.root, run_dir=run_dir, preset=args.preset,
-                          device=args.device, seed=args.seed, epochs=args.epochs, overrides=overrides,
-                          distributed=args.distributed and st != "encoder")
+                          format=args.format or "", device=args.device, seed=args.seed, epochs=args.epochs,
+                          overrides=overrides, distributed=args.distributed and st != "encoder")
         results[st] = train(st, cfg, resume=resume, progress=not args.json,
                             from_last_good=args.resume_from_last_good, override_config=args.override_config)
     out = results if args.stage == "pipeline" else results[args.stage]
@@ -301,7 +301,14 @@ def cmd_evaluate(args):
         print(json.dumps(res, indent=2))
     else:
         print(f"wrote {Path(args.run_dir) / 'eval.json'}")
+        print(f"{res['method']} ({res['hand']}, {res['task']}):")
         _print(res["aggregate"], False)
+        rep = res.get("replay") or {}
+        if rep.get("available"):
+            print(f"replay ({rep['source']}: zero residual, zero assistance, dynamic object):")
+            _print(rep["aggregate"], False)
+        elif rep:
+            print(f"replay: none ({rep['reason']})")
 
 
 def cmd_report(args):

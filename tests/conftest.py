@@ -20,3 +20,27 @@ def synth_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("synth")
     write_arctic(root, seed=0)
     return root
+
+
+@pytest.fixture(scope="session")
+def env_setup(synth_root):
+    """xhand + ketchup (64 anchors), the synthetic ketchup-30-130 clip and its retargeted reference."""
+    from fold_warp.data.clips import load_clip
+    from fold_warp.retarget import retarget
+    from fold_warp.sim.scene import build_scene
+
+    clip = load_clip("ketchup-30-130-s01-use_01", synth_root)
+    scene = build_scene("xhand", "ketchup", n_anchors=64)
+    return scene, clip, retarget(scene, clip)
+
+
+@pytest.fixture
+def make_env(env_setup):
+    """FoldEnv factory on the CPU over `env_setup`: make_env(nworld=8, voc=None, **EnvConfig fields)."""
+    def make(nworld=8, voc=None, **kw):
+        from fold_warp.sim.env import EnvConfig, FoldEnv
+
+        scene, clip, ref = env_setup
+        return FoldEnv(scene, clip, ref, nworld, "cpu", EnvConfig(**kw), voc)
+
+    return make

@@ -144,29 +144,9 @@ def test_curriculum_decay_spacing_rollback_and_zero():
     assert forced.update(9000) == "forced_zero" and forced.zero
 
 
-@pytest.fixture(scope="module")
-def env_setup(synth_root):
-    from fold_warp.data.clips import load_clip
-    from fold_warp.retarget import retarget
-    from fold_warp.sim.scene import build_scene
-
-    clip = load_clip("ketchup-30-130-s01-use_01", synth_root)
-    scene = build_scene("xhand", "ketchup", n_anchors=64)
-    return scene, clip, retarget(scene, clip)
-
-
-def _env(env_setup, **kw):
-    from fold_warp.sim.env import EnvConfig, FoldEnv
-
-    scene, clip, ref = env_setup
-    voc = kw.pop("voc", None)
-    nworld = kw.pop("nworld", 8)
-    return FoldEnv(scene, clip, ref, nworld, "cpu", EnvConfig(**kw), voc)
-
-
-def test_strong_voc_alone_tracks_the_clip(env_setup):
+def test_strong_voc_alone_tracks_the_clip(env_setup, make_env):
     cur = VOCCurriculum(env_setup[1].demo.T, VOCConfig(kp=200.0, kv=10.0))
-    env = _env(env_setup, mode="baseline", hands_away=True, field=False, early_termination=False, voc=cur)
+    env = make_env(mode="baseline", hands_away=True, field=False, early_termination=False, voc=cur)
     worst = {"pos": 0.0, "rot": 0.0, "joint": 0.0}
     for _ in range(80):
         _, _, done, info = env.step(env.reference_action())
@@ -177,8 +157,8 @@ def test_strong_voc_alone_tracks_the_clip(env_setup):
     assert env.sim.health()["nan_worlds"] == 0
 
 
-def test_actions_map_to_reference_targets(env_setup):
-    env = _env(env_setup, mode="residual", field=False, nworld=2)
+def test_actions_map_to_reference_targets(make_env):
+    env = make_env(mode="residual", field=False, nworld=2)
     a = env.reference_action()
     tn = int(env.t[0]) + 1
     env.step(a)
@@ -197,9 +177,9 @@ def test_actions_map_to_reference_targets(env_setup):
     np.testing.assert_allclose(ctrl[0, env.wrist_act[0][3]].item(), env.r_wrist_q[tn, 0, 3].item() - 0.5, atol=1e-5)
 
 
-def test_same_seed_same_rollout_and_nan_isolation(env_setup):
+def test_same_seed_same_rollout_and_nan_isolation(make_env):
     def roll(seed):
-        env = _env(env_setup, mode="residual", field=True, random_start=True, seed=seed, nworld=4)
+        env = make_env(mode="residual", field=True, random_start=True, seed=seed, nworld=4)
         g = torch.Generator().manual_seed(seed)
         out = []
         for _ in range(6):
@@ -241,8 +221,8 @@ def test_env_check_cli(synth_root, tmp_path, capsys):
     assert res["voc_pos_err_cm"] < 1.0 and res["nan_worlds"] == 0
 
 
-def test_field_latent_switch_for_other_methods(env_setup):
-    base = _env(env_setup, mode="baseline", field=True, nworld=2)
-    chord = _env(env_setup, mode="baseline", field=True, nworld=2, latent_in_obs=True)
-    res = _env(env_setup, mode="residual", field=True, nworld=2)
+def test_field_latent_switch_for_other_methods(make_env):
+    base = make_env(mode="baseline", field=True, nworld=2)
+    chord = make_env(mode="baseline", field=True, nworld=2, latent_in_obs=True)
+    res = make_env(mode="residual", field=True, nworld=2)
     assert chord.obs_dim == base.obs_dim + 128 == res.obs_dim

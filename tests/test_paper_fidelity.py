@@ -14,35 +14,15 @@ from fold_warp.sim import rewards as R
 from fold_warp.sim.voc import VOCCurriculum
 
 
-@pytest.fixture(scope="module")
-def env_setup(synth_root):
-    from fold_warp.data.clips import load_clip
-    from fold_warp.retarget import retarget
-    from fold_warp.sim.scene import build_scene
-
-    clip = load_clip("ketchup-30-130-s01-use_01", synth_root)
-    scene = build_scene("xhand", "ketchup", n_anchors=64)
-    return scene, clip, retarget(scene, clip)
-
-
-def _env(env_setup, **kw):
-    from fold_warp.sim.env import EnvConfig, FoldEnv
-
-    scene, clip, ref = env_setup
-    voc = kw.pop("voc", None)
-    nworld = kw.pop("nworld", 8)
-    return FoldEnv(scene, clip, ref, nworld, "cpu", EnvConfig(**kw), voc)
-
-
 def _actions(env, k, seed=0):
     g = torch.Generator().manual_seed(seed + k)
     return (env.reference_action() + 0.3 * (torch.rand(env.nworld, env.action_dim, generator=g) * 2 - 1)).clamp(-1, 1)
 
 
-def test_reset_of_one_world_leaves_the_others_motion_term(env_setup):
+def test_reset_of_one_world_leaves_the_others_motion_term(make_env):
     """Round 1 cleared every world's motion history whenever any world reset (term exactly 1)."""
-    a = _env(env_setup, mode="residual", field=False, early_termination=False)
-    b = _env(env_setup, mode="residual", field=False, early_termination=False)
+    a = make_env(mode="residual", field=False, early_termination=False)
+    b = make_env(mode="residual", field=False, early_termination=False)
     for k in range(3):
         a.step(_actions(a, k))
         b.step(_actions(b, k))
@@ -57,11 +37,11 @@ def test_reset_of_one_world_leaves_the_others_motion_term(env_setup):
     assert mb[3].item() != pytest.approx(ma[3].item(), abs=1e-6)  # world 3 restarted from its reset state
 
 
-def test_imitator_sees_the_same_inputs_in_both_stages(env_setup):
+def test_imitator_sees_the_same_inputs_in_both_stages(make_env):
     """Round 1: the tip-distance feature was to the object origin in stage 1, to the nearest anchor
     (from the field) in stage 2."""
-    imit = _env(env_setup, mode="imitator", field=False, nworld=2)
-    res = _env(env_setup, mode="residual", field=True, nworld=2)
+    imit = make_env(mode="imitator", field=False, nworld=2)
+    res = make_env(mode="residual", field=True, nworld=2)
     oi, orr = imit.observations(), res.observations()
     assert orr.shape[1] == oi.shape[1] + 128
     torch.testing.assert_close(orr[:, :oi.shape[1]], oi, atol=1e-6, rtol=0)
@@ -76,8 +56,8 @@ def test_imitator_sees_the_same_inputs_in_both_stages(env_setup):
     assert d.min() < 0.05  # the reference grasp is near the surface, far nearer than the object origin
 
 
-def test_anchor_world_matches_the_field_pipeline(env_setup):
-    env = _env(env_setup, mode="residual", field=True, nworld=3,
+def test_anchor_world_matches_the_field_pipeline(make_env):
+    env = make_env(mode="residual", field=True, nworld=3,
                field_config={"anchor_articulation": "current"})
     for k in range(4):
         env.step(_actions(env, k))
@@ -87,9 +67,9 @@ def test_anchor_world_matches_the_field_pipeline(env_setup):
     torch.testing.assert_close(env.anchor_world(), wp.to_torch(env.field.world_pos), atol=2e-5, rtol=0)
 
 
-def test_voc_gains_follow_the_schedule_at_once_and_mark_assisted_episodes(env_setup):
+def test_voc_gains_follow_the_schedule_at_once_and_mark_assisted_episodes(env_setup, make_env):
     cur = VOCCurriculum(env_setup[1].demo.T, episode_steps=env_setup[1].n_steps)
-    env = _env(env_setup, mode="residual", field=False, voc=cur, nworld=4)
+    env = make_env(mode="residual", field=False, voc=cur, nworld=4)
     assert (env.kp_gain == 80.0).all() and env.assisted.all()
     cur._set_zero(10, "forced_zero")
     env.apply_voc_gains()  # zero is zero for every running episode, immediately
@@ -101,7 +81,7 @@ def test_voc_gains_follow_the_schedule_at_once_and_mark_assisted_episodes(env_se
     assert not info["episode_assisted"].any()
     # a decay redraws within the new bounds for every world
     cur2 = VOCCurriculum(200)
-    env2 = _env(env_setup, mode="residual", field=False, voc=cur2, nworld=64)
+    env2 = make_env(mode="residual", field=False, voc=cur2, nworld=64)
     cur2.kp_hi, cur2.kp_lo = 72.0, 57.6
     env2.apply_voc_gains()
     assert env2.kp_gain.min() >= 57.6 - 1e-4 and env2.kp_gain.max() <= 72.0 + 1e-4 and env2.kp_gain.std() > 1.0
@@ -121,8 +101,8 @@ def test_voc_length_threshold_counts_control_steps():
     assert VOCCurriculum(frames).forced_zero == 4000  # the budget groups stay in source frames
 
 
-def test_joint_reference_on_achieved_positions_and_imitation_on_fingertips(env_setup):
-    env = _env(env_setup, mode="residual", field=False, nworld=3)
+def test_joint_reference_on_achieved_positions_and_imitation_on_fingertips(make_env):
+    env = make_env(mode="residual", field=False, nworld=3)
     a = _actions(env, 0)
     _, _, _, info = env.step(a)
     tt = env.t.long()
@@ -136,7 +116,7 @@ def test_joint_reference_on_achieved_positions_and_imitation_on_fingertips(env_s
     imi = R.imitation_reward(wpos, wquat, tips, env.r_wrist_pos[tt], env.r_wrist_quat[tt], env.r_tips[tt],
                              torch.ones(tips.shape[1:3], dtype=torch.bool))
     torch.testing.assert_close(info["terms"]["imitation"], imi, atol=1e-6, rtol=0)
-    kp_env = _env(env_setup, mode="residual", field=False, nworld=3, imitation_points="keypoints",
+    kp_env = make_env(mode="residual", field=False, nworld=3, imitation_points="keypoints",
                   joint_ref_on="targets")
     _, _, _, info2 = kp_env.step(a)
     torch.testing.assert_close(info2["terms"]["joint_ref"], on_targets, atol=1e-6, rtol=0)
@@ -298,12 +278,12 @@ def test_missing_encoder_is_an_error_naming_the_file(stage1, tmp_path):
         train("residual", cfg, progress=False)
 
 
-def test_latent_after_an_auto_reset_describes_the_new_state(env_setup):
+def test_latent_after_an_auto_reset_describes_the_new_state(make_env):
     """The field and latent are computed after the resets: a reset world's next observation carries
     its new state's latent, not the previous episode's last one."""
     import warp as wp
 
-    env = _env(env_setup, mode="residual", field=True, nworld=4, early_termination=False)
+    env = make_env(mode="residual", field=True, nworld=4, early_termination=False)
     env.latent_fn = lambda e: wp.to_torch(e.field.world_pos).sum(1).repeat(1, 43)[:, :128]  # noqa: E731
     for k in range(3):
         env.step(_actions(env, k))
