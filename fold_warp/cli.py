@@ -452,10 +452,12 @@ def cmd_quickstart(args):
 
             shutil.rmtree(cfg.run_dir)
         res[st] = train(st, cfg, progress=False)
+    ret = res["residual"]["final_mean_reward"]  # null until enough episodes ran at zero assistance
+    ret = "n/a (no episode finished at zero assistance yet)" if ret is None else f"{ret:.3f}"
     print(f"[5/6] training pipeline (quickstart preset, {time.time() - t:.0f} s): imitator "
           f"{res['imitator']['epochs']} epochs, encoder loss {res['encoder']['first_loss']:.3f} -> "
-          f"{res['encoder']['final_loss']:.3f}, residual {res['residual']['epochs']} epochs (mean step reward "
-          f"{res['residual']['final_mean_reward']:.3f}, VOC zero at epoch {res['residual']['voc_zero_epoch']}) "
+          f"{res['encoder']['final_loss']:.3f}, residual {res['residual']['epochs']} epochs (VOC zero at epoch "
+          f"{res['residual']['voc_zero_epoch']}, mean return of the last unassisted episodes {ret}) "
           f"-> {out / 'train'}")
     from fold_warp.eval.evaluate import evaluate
     from fold_warp.eval.report import report
