@@ -172,7 +172,8 @@ class PPO:
         self.params = list(params) if params is not None else [p for p in policy.parameters() if p.requires_grad]
         if config.lr_schedule not in ("fixed", "adaptive"):
             raise ValueError(f"ppo.lr_schedule {config.lr_schedule!r}: expected 'fixed' or 'adaptive'")
-        self.opt = torch.optim.Adam(self.params, lr=config.lr)
+        cuda = bool(self.params) and self.params[0].is_cuda
+        self.opt = torch.optim.Adam(self.params, lr=config.lr, fused=cuda)  # one fused kernel per step on CUDA
 
     @property
     def lr(self) -> float:

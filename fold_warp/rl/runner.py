@@ -495,6 +495,9 @@ def _train_ppo(stage, config, preset, run, resume, progress, ck=None):
     scene, clip, ref = _setup(config, stage)
     env = _make_env(stage, scene, clip, ref, ppo_cfg, preset, config)
     dev = env.tdev
+    if dev.type == "cuda" and preset.get("tf32", True):  # TF32 matmuls for the policy, critic and encoder
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.allow_tf32 = True
     obs = env.observations()
     obs_dim, act_dim = obs.shape[1], env.action_dim
     if stage.startswith("residual"):
