@@ -258,3 +258,29 @@ def test_force_field_warm_graph_replay_on_a_sequence():
         ob = objective(b["forces"].astype(np.float64), b["anchor_pos"], b["wrench_cmd"])
         np.testing.assert_allclose(oa, ob, rtol=1e-5, atol=1e-7)
         assert (ff.solver_info().status != 1).all()
+
+
+def test_field_gradients_cuda_match_cpu():
+    """allocate_differentiable on CUDA (Warp solver + projection kernel on the device): forces and
+    gradients to wrench, anchors and normals equal the CPU path's."""
+    import torch
+
+    from fold_warp.field.gradients import allocate_differentiable
+
+    rng = np.random.default_rng(0)
+    B, N = 64, 128
+    P = rng.uniform(-0.05, 0.05, (B, N, 3))
+    Nn = rng.normal(size=(B, N, 3))
+    Nn /= np.linalg.norm(Nn, axis=-1, keepdims=True)
+    mask = rng.random((B, N)) < 0.2
+    w = rng.uniform(-1, 1, (B, 6)) * np.array([125.0, 125.0, 125.0, 15.0, 15.0, 15.0]) * 0.3
+    U = rng.normal(size=(B, N, 3))
+    out = {}
+    for dev in ("cpu", "cuda"):
+        p, n, wt = (torch.tensor(x, device=dev, requires_grad=True) for x in (P, Nn, w))
+        f = allocate_differentiable(p, n, torch.tensor(mask, device=dev), wt)
+        assert f.device.type == dev
+        (f * torch.tensor(U, device=dev)).sum().backward()
+        out[dev] = [t.detach().cpu().numpy() for t in (f, p.grad, n.grad, wt.grad)]
+    for a, b in zip(out["cpu"], out["cuda"]):
+        np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * max(1.0, np.abs(a).max()))

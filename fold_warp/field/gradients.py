@@ -84,11 +84,12 @@ def _project_warp(v: torch.Tensor, mu: float, fmax: float):
     x = torch.empty_like(vf)
     J = torch.empty(vf.shape[0], 3, 3, dtype=vf.dtype, device=vf.device)
     if vf.shape[0]:
-        dev = "cpu" if vf.device.type == "cpu" else f"cuda:{vf.device.index or 0}"
+        cuda = vf.device.type == "cuda"
+        dev = f"cuda:{vf.device.index or 0}" if cuda else "cpu"
+        # on CUDA: launched on torch's current stream, so it is ordered with the tensors' producers
         wp.launch(kern, dim=vf.shape[0], inputs=[wp.from_torch(vf, dtype=wp.vec3d), wp.float64(mu), wp.float64(fmax)],
-                  outputs=[wp.from_torch(x, dtype=wp.vec3d), wp.from_torch(J, dtype=wp.mat33d)], device=dev)
-        if dev != "cpu":
-            wp.synchronize_device(dev)
+                  outputs=[wp.from_torch(x, dtype=wp.vec3d), wp.from_torch(J, dtype=wp.mat33d)], device=dev,
+                  stream=wp.stream_from_torch(vf.device) if cuda else None)
     return x.reshape(*shape, 3), J.reshape(*shape, 3, 3)
 
 
