@@ -65,7 +65,7 @@ class FoldEnv:
 
         from fold_warp.field.force_field import FieldConfig, ForceField
         from fold_warp.sim.batch import BatchSim, resolve_device
-        from fold_warp.sim.voc import VOCCurriculum
+        from fold_warp.sim.voc import ObjectMassTable, VOCCurriculum
 
         config = EnvConfig() if config is None else config
         if config.mode not in MODES:
@@ -169,9 +169,9 @@ class FoldEnv:
             elif m.geom_bodyid[g] == scene.obj_bodies["bottom"]:
                 part[g] = 1
         self.n_slots = s0
-        # the VOC acts at the root body's centre of mass (translation and rotation decoupled) and on
-        # the hinge; stable PD needs the masses: the object's total mass, the smallest principal
-        # inertia of the whole object about that point, the lid's inertia about the hinge
+        # the VOC: one stable PD on the object's seven DoF (free root + hinge) with their coupled mass
+        # matrix, tabulated over the hinge angle (ObjectMassTable); weight and the reference's
+        # inertial force fed forward
         md = mujoco.MjData(m)
         md.qpos[:] = reference.qpos[0]
         mujoco.mj_forward(m, md)
@@ -181,12 +181,19 @@ class FoldEnv:
         self.obj_body = b
         self.obj_com_local = t(m.body_ipos[b])
         self.obj_total_mass = float(m.body_subtreemass[b])
-        # rotational inertia about the centre of mass, body frame (parallel-axis shift of MuJoCo's
-        # origin-based free-joint block), one value per body axis
-        c = m.body_ipos[b]
-        C = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
-        I_o = M[self.obj_v.start + 3:self.obj_v.stop, self.obj_v.start + 3:self.obj_v.stop]
-        self.obj_inertia = t(np.maximum(np.diag(I_o - self.obj_total_mass * C.T @ C), 1e-8))
+        # (the old parallel-axis shift of the free joint's block with the whole mass to the bottom
+        # body's own centre of mass went negative on the mixer: no rotational assistance about x)
+        arti = np.asarray(clip.articulation)
+        self.obj_mass_table = ObjectMassTable(m, b, self.hinge_q, (float(arti.min()), float(arti.max())),
+                                              device=self.tdev)
+        self.voc_dt = float(m.opt.timestep) * self.substeps  # the wrench is held over the control step
+        self.voc_dofs = torch.as_tensor(self.obj_mass_table.dofs, device=self.tdev)
+        # the reference's generalized accelerations (root: world linear, body-frame angular; hinge),
+        # reached over the control step into step t: (v[t] - v[t-1]) / dt, fed forward as M a
+        w_b = R.quat_apply_inv(self.r_quat, self.r_angvel)
+        v = torch.cat([self.r_linvel, w_b, self.r_alpha_vel[:, None]], 1)
+        self.r_gacc = torch.zeros_like(v)
+        self.r_gacc[1:] = (v[1:] - v[:-1]) / self.voc_dt
         self.hinge_inertia = float(M[self.hinge_v, self.hinge_v])
         self.hinge_damping = float(m.dof_damping[self.hinge_v])
         self.obj_weight = self.obj_total_mass * float(-m.opt.gravity[2])
@@ -443,37 +450,28 @@ class FoldEnv:
             return self.observations()
 
     def _apply_voc(self, tn):
-        import torch
-
-        from fold_warp.sim.voc import voc_wrench
+        from fold_warp.sim.voc import voc_generalized
 
         pos, quat, lv, av_b, al, alv = self._object_state()
         av = R.quat_apply(quat, av_b)
-        c = R.quat_apply(quat, self.obj_com_local.expand_as(pos))
-        tc = R.quat_apply(self.r_quat[tn], self.obj_com_local.expand_as(pos))
-        f, tau_b, h = voc_wrench(pos + c, lv + torch.cross(av, c, dim=-1), quat, av, al, alv,
-                                 self.r_pos[tn] + tc,
-                                 self.r_linvel[tn] + torch.cross(self.r_angvel[tn], tc, dim=-1),
-                                 self.r_quat[tn], self.r_angvel[tn], self.r_alpha[tn], self.r_alpha_vel[tn],
-                                 self.kp_gain, self.kv_gain, self.force_range, self.obj_total_mass, self.obj_inertia,
-                                 self.hinge_inertia, 1.0 / 60.0, self._gravity_ff(), body_frame=True)
-        xf = self.sim.torch_view("xfrc_applied")
-        xf[:, self.obj_body, :3] = f
-        xf[:, self.obj_body, 3:] = R.quat_apply(quat, tau_b)
-        # the lid's weight (MuJoCo's bias force) and the hinge damping at the target speed, compensated
-        # with the same assistance level
-        bias = self.sim.torch_view("qfrc_bias")[:, self.hinge_v] + self.hinge_damping * self.r_alpha_vel[tn]
-        assist = self.kp_gain / self.voc_kp0
-        self.views["qfrc_applied"][:, self.hinge_v] = torch.clamp(h + assist * bias, -self.force_range,
-                                                                            self.force_range)
+        # one stable PD on the object's seven DoF with its coupled mass matrix (ObjectMassTable), as
+        # generalized forces; weight and hinge damping fed forward with the assistance level
+        M = self.obj_mass_table.mass_matrix(quat, al)
+        out = voc_generalized(pos, quat, lv, av, al, alv, self.r_pos[tn], self.r_quat[tn], self.r_linvel[tn],
+                              self.r_angvel[tn], self.r_alpha[tn], self.r_alpha_vel[tn], self.kp_gain, self.kv_gain,
+                              self.force_range, M, self.voc_dt, self._gravity_ff(quat, al, tn, M))
+        self.views["qfrc_applied"][:, self.voc_dofs] = out
 
-    def _gravity_ff(self):
-        """The object's weight, scaled with the VOC's current assistance (kp / kp at the start)."""
-        import torch
-
-        g = torch.zeros(self.nworld, 3, device=self.tdev)
-        g[:, 2] = self.obj_weight * (self.kp_gain / self.voc_kp0)
-        return g
+    def _gravity_ff(self, quat, alpha, tn, M=None):
+        """The generalized force holding the object's weight (at its centre of mass, the lid's about
+        the hinge) and the hinge damping at the target speed, scaled with the VOC's current
+        assistance (kp / kp at the start); with `M` (W, 7, 7) also M times the reference's
+        acceleration (the force its motion needs)."""
+        ff = self.obj_mass_table.gravity(quat, alpha, float(-self.scene.model.opt.gravity[2]))
+        ff[:, 6] += self.hinge_damping * self.r_alpha_vel[tn]
+        if M is not None:  # the inertial force of the reference motion
+            ff = ff + (M @ self.r_gacc[tn].unsqueeze(-1)).squeeze(-1)
+        return ff * (self.kp_gain / self.voc_kp0)[:, None]
 
     def _prescribe(self, t0, t1, u):
         """Imitator mode: the object at the reference interpolated between steps t0 and t1."""

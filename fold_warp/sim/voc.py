@@ -1,7 +1,9 @@
 """Virtual object controller (VOC) and its curriculum (DexMachina's schedule, paper App. VOC).
 
 The VOC is a PD controller on the object's 7 DoF (free root + hinge) towards the reference state at
-t+1, applied as generalized forces (``qfrc_applied``), with per-world gains drawn between a lower
+t+1, applied as generalized forces (``qfrc_applied``, ``voc_generalized``: one stable PD with the
+object's coupled 7 x 7 mass matrix, ``ObjectMassTable``; the weight and the reference's inertial
+force fed forward with the assistance level kp / kp0), with per-world gains drawn between a lower
 and an upper bound at every reset and every component clamped to +-force_range. Zero gains give
 exactly zero force.
 
@@ -162,8 +164,164 @@ class VOCCurriculum:
 
 def _stable_pd(e, ev, kp, kv, mass, dt):
     """Implicit PD: the force that the next step's velocity would see, stable at any gain
-    (f = (kp e + kv ev) / (1 + (kp dt + kv) dt / m) with the velocity term taken implicitly)."""
+    (f = (kp e + kv ev) / (1 + (kp dt + kv) dt / m) with the velocity term taken implicitly).
+    `mass` may be a full mass matrix (W, n, n): then f = M (M + (kp dt + kv) dt)^-1 (kp e + kv ev)."""
+    if getattr(mass, "ndim", 0) == 3:
+        import torch
+
+        k = kp * e + kv * ev
+        c = ((kp * dt + kv) * dt).reshape(-1, 1, 1)
+        eye = torch.eye(mass.shape[-1], dtype=mass.dtype, device=mass.device)
+        y = torch.linalg.solve(mass + c * eye, k.unsqueeze(-1))
+        return (mass @ y).squeeze(-1)
     return (kp * e + kv * ev) / (1.0 + (kp * dt + kv) * dt / mass)
+
+
+def _quat_to_mat(q):
+    import torch
+
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1).reshape(q.shape[:-1] + (3, 3))
+
+
+class ObjectMassTable:
+    """The whole object's centre of mass and rotational inertia about it, in the bottom (root) body's
+    frame, as functions of the hinge angle (tabulated on the host with MuJoCo's kinematics over the
+    hinge range, interpolated in torch).
+
+    The VOC's force and torque act at this point: a two-part object's centre of mass can lie far from
+    the root body's own (the mixer's head: 6 cm), so a PD on the root body's centre of mass with the
+    whole object's mass is not decoupled, the object's weight there makes a torque, and a
+    parallel-axis shift with the whole mass to the root body's centre of mass gives a negative
+    (clamped to ~0) inertia: no rotational assistance at all about that axis."""
+
+    def __init__(self, model, bottom: int, hinge_qpos: int, alpha_range=None, n: int = 65, device=None):
+        import mujoco
+        import torch
+
+        m = model
+        lo, hi = (float(m.qpos0[hinge_qpos]) - np.pi, float(m.qpos0[hinge_qpos]) + np.pi)
+        j = [i for i in range(m.njnt) if m.jnt_qposadr[i] == hinge_qpos]
+        if j and m.jnt_limited[j[0]]:
+            lo, hi = float(m.jnt_range[j[0], 0]), float(m.jnt_range[j[0], 1])
+        if alpha_range is not None:
+            lo, hi = min(lo, float(alpha_range[0])), max(hi, float(alpha_range[1]))
+        self.alphas = np.linspace(lo, hi, n)
+        sub = [i for i in range(m.nbody) if self._under(m, i, bottom)]
+        d = mujoco.MjData(m)
+        rj = int(m.body_jntadr[bottom])
+        root, rdof = int(m.jnt_qposadr[rj]), int(m.jnt_dofadr[rj])
+        hj = j[0]
+        hdof = int(m.jnt_dofadr[hj])
+        lid = [i for i in sub if self._under(m, i, int(m.jnt_bodyid[hj]))]
+        self.dofs = list(range(rdof, rdof + 6)) + [hdof]
+        coms, inertias, mass_mats, lid_moments = [], [], [], []
+        M = np.zeros((m.nv, m.nv))
+        for a in self.alphas:
+            d.qpos[:] = m.qpos0
+            d.qpos[root:root + 7] = [0, 0, 0, 1, 0, 0, 0]  # the root body at the world origin
+            d.qpos[hinge_qpos] = a
+            mujoco.mj_forward(m, d)
+            mujoco.mj_fullM(m, d, M)
+            mass_mats.append(M[np.ix_(self.dofs, self.dofs)].copy())
+            self.hinge_axis, self.hinge_anchor = d.xaxis[hj].copy(), d.xanchor[hj].copy()
+            lm = m.body_mass[lid]
+            lid_moments.append((lm[:, None] * (d.xipos[lid] - self.hinge_anchor)).sum(0))
+            mass = m.body_mass[sub]
+            c = (mass[:, None] * d.xipos[sub]).sum(0) / mass.sum()
+            inertia = np.zeros((3, 3))
+            for i in sub:
+                R = d.ximat[i].reshape(3, 3)
+                r = d.xipos[i] - c
+                inertia += R @ np.diag(m.body_inertia[i]) @ R.T + m.body_mass[i] * (r @ r * np.eye(3) - np.outer(r, r))
+            coms.append(c)
+            inertias.append(inertia)
+        self.mass = float(m.body_mass[sub].sum())
+        dev = torch.device("cpu") if device is None else device
+        self.t_alpha = torch.as_tensor(self.alphas, dtype=torch.float32, device=dev)
+        self.t_com = torch.as_tensor(np.array(coms), dtype=torch.float32, device=dev)
+        self.t_inertia = torch.as_tensor(np.array(inertias), dtype=torch.float32, device=dev)
+        self.coms, self.inertias = np.array(coms), np.array(inertias)
+        self.t_mass_matrix = torch.as_tensor(np.array(mass_mats), dtype=torch.float32, device=dev)
+        self.t_lid_moment = torch.as_tensor(np.array(lid_moments), dtype=torch.float32, device=dev)
+        self.t_hinge_axis = torch.as_tensor(self.hinge_axis, dtype=torch.float32, device=dev)
+
+    @staticmethod
+    def _under(m, i, root):
+        while i > 0:
+            if i == root:
+                return True
+            i = int(m.body_parentid[i])
+        return False
+
+    def _lerp(self, table, alpha):
+        import torch
+
+        a = self.t_alpha
+        x = torch.clamp(alpha, a[0], a[-1])
+        i = torch.clamp(torch.searchsorted(a, x.contiguous()) - 1, 0, len(a) - 2)
+        u = ((x - a[i]) / (a[i + 1] - a[i])).clamp(0.0, 1.0)
+        u = u.reshape((-1,) + (1,) * (table.ndim - 1))
+        return table[i] + u * (table[i + 1] - table[i])
+
+    def __call__(self, alpha):
+        """(W,) hinge angles -> centre of mass (W, 3) and inertia (W, 3, 3), root body frame."""
+        return self._lerp(self.t_com, alpha), self._lerp(self.t_inertia, alpha)
+
+    def mass_matrix(self, quat, alpha):
+        """(W, 7, 7) MuJoCo's mass matrix of the object's own DoF (free root: world-frame translation,
+        body-frame rotation; hinge) at orientation `quat` (W, 4) and hinge angle `alpha` (W,)."""
+        import torch
+
+        M0 = self._lerp(self.t_mass_matrix, alpha)
+        T = torch.eye(7, dtype=M0.dtype, device=M0.device).repeat(len(alpha), 1, 1)
+        T[:, :3, :3] = _quat_to_mat(quat)
+        return T @ M0 @ T.transpose(1, 2)
+
+    def gravity(self, quat, alpha, g: float = 9.81):
+        """(W, 7) the generalized force that holds the object's weight (the negated gravity force)."""
+        import torch
+
+        from fold_warp.sim.rewards import quat_apply, quat_apply_inv
+
+        W = len(alpha)
+        up = torch.zeros(W, 3, dtype=torch.float32, device=alpha.device)
+        up[:, 2] = g
+        com_w = quat_apply(quat, self._lerp(self.t_com, alpha))
+        up_b = quat_apply_inv(quat, up)
+        out = torch.zeros(W, 7, dtype=torch.float32, device=alpha.device)
+        out[:, :3] = self.mass * up
+        out[:, 3:6] = self.mass * quat_apply_inv(quat, torch.cross(com_w, up, dim=-1))
+        lid = torch.cross(self._lerp(self.t_lid_moment, alpha), up_b, dim=-1)
+        out[:, 6] = (lid * self.t_hinge_axis).sum(-1)
+        return out
+
+
+def voc_generalized(pos, quat, linvel, angvel, alpha, alpha_vel, tpos, tquat, tlinvel, tangvel, talpha,
+                    talpha_vel, kp, kv, force_range, mass_matrix, dt: float, feedforward=None):
+    """The VOC as generalized forces (W, 7) on the object's own DoF (free root: world force at the
+    root body's origin, body-frame torque; hinge torque), in MuJoCo's qfrc order.
+
+    Stable PD on all seven DoF together with the object's coupled mass matrix (W, 7, 7):
+    f = M (M + (kp dt + kv) dt)^-1 (kp e + kv ev). With separate per-part PDs, each near dead-beat
+    at these gains, the lid's reaction on the base and the base's on the lid are fed back twice
+    (the effective hinge inertia with the base free is smaller than the lid's own): the hinge
+    oscillated at the control rate and diverged on the mixer. Errors: root position (world),
+    Log(q* q^-1) and angular velocity in the body frame (velocities given in the world frame),
+    hinge. `feedforward` (W, 7) is added before the clamp of every component to +-force_range."""
+    import torch
+
+    from fold_warp.sim.rewards import quat_apply_inv, quat_err_rotvec
+
+    e = torch.cat([tpos - pos, quat_apply_inv(quat, quat_err_rotvec(tquat, quat)), (talpha - alpha)[:, None]], 1)
+    ev = torch.cat([tlinvel - linvel, quat_apply_inv(quat, tangvel - angvel), (talpha_vel - alpha_vel)[:, None]], 1)
+    f = _stable_pd(e, ev, kp[:, None], kv[:, None], mass_matrix, dt)
+    if feedforward is not None:
+        f = f + feedforward
+    r = force_range[:, None]
+    return torch.maximum(torch.minimum(f, r), -r)
 
 
 def voc_wrench(com, com_vel, quat, angvel, alpha, alpha_vel, tcom, tcom_vel, tquat, tangvel, talpha, talpha_vel,
@@ -174,8 +332,8 @@ def voc_wrench(com, com_vel, quat, angvel, alpha, alpha_vel, tcom, tcom_vel, tqu
 
     PD towards the target at t+1 on the centre of mass, on Log(q* q^-1) and on the hinge, in the
     stable implicit form (explicit PD on a light object at 120 Hz would diverge); with `body_frame`
-    the rotation part is computed and returned in the body frame with per-axis `inertia` (3,);
-    `weight` (W, 3) a
+    the rotation part is computed and returned in the body frame with `inertia` per axis (3,) or the
+    full body-frame matrix (W, 3, 3) (``ObjectMassTable``); `weight` (W, 3) a
     feed-forward force (weight compensation, scaled by the caller with the assistance level).
     Every component is clamped to +-force_range; zero gains and zero weight give exactly zero."""
     import torch
