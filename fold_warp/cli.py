@@ -353,6 +353,31 @@ def cmd_export_usd(args):
     print(f"wrote {export_run(args.run_dir, args.out, worlds, frames)}")
 
 
+def cmd_export_trajectory(args):
+    from fold_warp.export.trajectory import export_trajectory
+
+    ik = {k: v for k, v in (("pos_tol", args.ik_pos_tol), ("rot_tol_deg", args.ik_rot_tol_deg)) if v is not None}
+    res = export_trajectory(args.run_dir, args.out, rate_hz=args.rate_hz, base_frame=args.base_frame,
+                            limits=args.limits, world=args.world, arm_mjcf=args.arm_mjcf, arm_site=args.arm_site,
+                            search_placement=not args.no_placement_search, ik=ik, verify=args.verify)
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return
+    print(f"wrote {', '.join(res['files'])} under {res['out']} ({res['frames']} frames at {res['rate_hz']:g} Hz, "
+          f"{res['duration_s']:.3f} s)")
+    for side, h in res["hands"].items():
+        bad = {k: v for k, v in h["violations"].items() if v}
+        print(f"  {side}: finger limit margin {h['finger_limit_margin']}, velocity margin {h['finger_vel_margin']:.3g}"
+              f"; {'violations ' + str(bad) if bad else 'no limit violations'}")
+    for side, a in (res.get("arm") or {}).items():
+        if side in ("left", "right"):
+            print(f"  {side} arm: {a['reachable_fraction']:.0%} of frames reachable ({a['unreachable_frames']} not)")
+    if "arm" in res:
+        print(f"  object placement offset {res['arm']['object_offset_m']} m ({res['arm']['placement']})")
+    if "round_trip" in res:
+        print(f"  round trip: {json.dumps(res['round_trip'])}")
+
+
 def cmd_profile_train(args):
     from fold_warp.profiling import profile_train
 
@@ -602,6 +627,25 @@ def build_parser() -> argparse.ArgumentParser:
     ux.add_argument("--frames", default=None, help="a:b control steps")
     ux.add_argument("--out", required=True, help="rollout.usda or .usd")
     ux.set_defaults(func=cmd_export_usd)
+    xt = sub.add_parser("export-trajectory", help="robot files (NPZ, CSV, JSON) of a run's evaluation rollout")
+    xt.add_argument("--run-dir", required=True)
+    xt.add_argument("--out", required=True, help="output folder")
+    xt.add_argument("--rate-hz", default="60", help="resampling rate (default: the 60 Hz control rate)")
+    xt.add_argument("--base-frame", action="append", default=None,
+                    help="robot base pose in the sim world: x,y,z,qw,qx,qy,qz (both hands), left=... / right=..., "
+                         "or a YAML; repeatable")
+    xt.add_argument("--limits", default=None, help="key=value,... or YAML: finger_vel, finger_acc, wrist_lin_vel, "
+                                                   "wrist_lin_acc, wrist_ang_vel, wrist_ang_acc, arm_vel, arm_acc")
+    xt.add_argument("--world", type=int, default=0, help="which evaluation rollout")
+    xt.add_argument("--arm-mjcf", action="append", default=None,
+                    help="arm MJCF (both sides) or left=PATH / right=PATH: IK reachability and arm joints")
+    xt.add_argument("--arm-site", default=None, help="the arm's flange site (default flange/attachment_site/last)")
+    xt.add_argument("--ik-pos-tol", type=float, default=None, help="m (default 0.005)")
+    xt.add_argument("--ik-rot-tol-deg", type=float, default=None, help="deg (default 2)")
+    xt.add_argument("--no-placement-search", action="store_true")
+    xt.add_argument("--verify", action="store_true", help="replay the export in simulation (round trip)")
+    xt.add_argument("--json", action="store_true")
+    xt.set_defaults(func=cmd_export_trajectory)
 
     sw = sub.add_parser("sweep", help="a hand x task x method grid of runs, resumable, then the report")
     sw.add_argument("--grid", required=True, help="configs/sweeps/<name>.yaml")

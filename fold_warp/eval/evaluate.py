@@ -117,6 +117,7 @@ def rollout(env, act, steps: int, record_field: bool = True, record_bodies: bool
             put("quat", quat.cpu().numpy().copy())
             put("alpha", al.cpu().numpy().copy())
             put("contact", info["contact_reward"].cpu().numpy().copy())
+            put("ctrl", env.views["ctrl"].cpu().numpy().copy())  # the actuator targets of this step
             for k, v in hand_errors(env).items():
                 put(f"hand_{k}", v)
             if record_bodies:
