@@ -171,8 +171,11 @@ class _HandKinematics:
         names = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, s): s for s in range(m.nsite)}
         pre = scene_prefix(side)
         self.tips = []  # (site id, human keypoint)
-        for tname in h.info.fingertips:
-            finger = tname.split("tip_")[-1] if "tip_" in tname else None
+        # which finger each tip is: the hand spec's order (user hands: HandInfo.extra["tip_fingers"]),
+        # else the built-in hands' tip_<finger> names
+        tip_fingers = h.info.extra.get("tip_fingers") or [
+            t.split("tip_")[-1] if "tip_" in t else None for t in h.info.fingertips]
+        for tname, finger in zip(h.info.fingertips, tip_fingers):
             if finger in FINGER_TIP_KEYPOINT and (pre + tname) in names:
                 self.tips.append((names[pre + tname], FINGER_TIP_KEYPOINT[finger]))
         self.inter = []  # (site id, human keypoint, finger)

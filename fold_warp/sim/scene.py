@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fold_warp.assets.hands import HandInfo, build_hand_spec, get_design, load_user_hand
+from fold_warp.assets.hands import WRIST_JOINTS, HandInfo, build_hand_spec, get_design, load_user_hand
 from fold_warp.assets.objects import Anchors, ArticulatedObject, get_object
 from fold_warp.errors import AssetError
 
@@ -266,9 +266,12 @@ def build_scene(hand: str = "allegro", obj: str | ArticulatedObject = "box", *, 
     lift = np.array([0.0, 0.0, support.top if support is not None else 0.0])
     ctrl = np.zeros(model.nu)
     for side, h in hands.items():
-        if hand_mjcf is None:
+        if hand_mjcf is None or list(h.info.wrist_joints) == list(WRIST_JOINTS):
+            # built-in hands and user hands on the added floating wrist (its frame is the convention's)
             pos, rot = _HOME_WRIST[side]
             home[h.wrist_qpos] = np.concatenate([pos + lift, _wrist_euler(rot)])
+        elif h.info.extra.get("home_wrist") is not None:  # the file's own wrist joints: the YAML's values
+            home[h.wrist_qpos] = np.asarray(h.info.extra["home_wrist"], float)
         ctrl[h.wrist_act] = home[h.wrist_qpos]
         for a in h.finger_act:
             j = model.actuator_trnid[a, 0]
