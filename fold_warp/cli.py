@@ -38,6 +38,11 @@ def _add_hand_args(p, hand_default="allegro"):
     p.add_argument("--anchors", type=int, default=256, help="surface anchors on the object")
 
 
+def _add_nconmax_arg(p, default):
+    p.add_argument("--nconmax", type=int, default=default,
+                   help=f"contacts per world (default {default}; a hand with many collision geoms needs more)")
+
+
 def _scene(args):
     from fold_warp.sim.scene import build_scene
 
@@ -75,7 +80,8 @@ def cmd_scene_export(args):
 def cmd_sim_check(args):
     from fold_warp.sim.check import sim_check
 
-    res = sim_check(args.hand, args.object, args.nworld, args.steps, args.device, args.hand_mjcf, args.hand_spec)
+    res = sim_check(args.hand, args.object, args.nworld, args.steps, args.device, args.hand_mjcf, args.hand_spec,
+                    nconmax=args.nconmax)
     _print(res, args.json)
 
 
@@ -204,7 +210,7 @@ def cmd_profile_field(args):
 
 def env_check(hand, task, root, mode="residual", nworld=8, steps=60, voc_kp=80.0, voc_kv=5.0, device=None,
               field=True, hand_mjcf=None, hand_spec=None, cache_dir="runs/cache", seed=0, format=None,
-              loader_kw=None) -> dict:
+              loader_kw=None, nconmax=128) -> dict:
     """Two short rollouts: the VOC alone (hands parked away) and the reference actions with the VOC."""
     import time
 
@@ -221,7 +227,7 @@ def env_check(hand, task, root, mode="residual", nworld=8, steps=60, voc_kp=80.0
     steps = min(steps, clip.n_steps - 2)
     voc = lambda: VOCCurriculum(clip.demo.T, VOCConfig(kp=voc_kp, kv=voc_kv), enabled=voc_kp > 0 or voc_kv > 0)  # noqa: E731
     env = FoldEnv(scene, clip, ref, nworld, device, EnvConfig(mode=mode, hands_away=True, early_termination=False,
-                                                             field=False, seed=seed), voc())
+                                                             field=False, seed=seed, nconmax=nconmax), voc())
     errs = {"pos": [], "rot": [], "joint": []}
     for _ in range(steps):
         _, _, _, info = env.step(env.reference_action())
@@ -229,7 +235,7 @@ def env_check(hand, task, root, mode="residual", nworld=8, steps=60, voc_kp=80.0
         errs["rot"].append(info["rot_err_deg"].mean().item())
         errs["joint"].append(info["joint_err_deg"].mean().item())
     h1 = env.sim.health()
-    env = FoldEnv(scene, clip, ref, nworld, device, EnvConfig(mode=mode, field=field, seed=seed), voc())
+    env = FoldEnv(scene, clip, ref, nworld, device, EnvConfig(mode=mode, field=field, seed=seed, nconmax=nconmax), voc())
     terms = {}
     env.step(env.reference_action())  # compile/warm up
     env.reset()
@@ -258,7 +264,7 @@ def env_check(hand, task, root, mode="residual", nworld=8, steps=60, voc_kp=80.0
 def cmd_env_check(args):
     res = env_check(args.hand, args.task, args.root, args.mode, args.nworld, args.steps, args.voc_kp, args.voc_kv,
                     args.device, args.field == "on", args.hand_mjcf, args.hand_spec, args.cache_dir, args.seed,
-                    format=args.format, loader_kw=_demo_kw(args))
+                    format=args.format, loader_kw=_demo_kw(args), nconmax=args.nconmax)
     _print(res, args.json)
 
 
@@ -535,6 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--steps", type=int, default=100)
     c.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda if available)")
     c.add_argument("--json", action="store_true")
+    _add_nconmax_arg(c, 64)
     c.set_defaults(func=cmd_sim_check)
 
     dm = sub.add_parser("demo", help="demonstrations").add_subparsers(dest="sub", required=True)
@@ -581,6 +588,7 @@ def build_parser() -> argparse.ArgumentParser:
     ec.add_argument("--seed", type=int, default=0)
     ec.add_argument("--device", default=None)
     ec.add_argument("--json", action="store_true")
+    _add_nconmax_arg(ec, 128)
     ec.set_defaults(func=cmd_env_check)
 
     tr = sub.add_parser("train", help="training stages (imitator, encoder, residual, baseline, ablations, pipeline)")

@@ -227,7 +227,14 @@ class BatchSim:
         with wp.ScopedDevice(self.device):
             self.m = mjw.put_model(model)
             self.m.opt.warn_overflow = 0  # overflow goes to counters, not to a print per step
-            self.d = mjw.put_data(model, mjd, nworld=self.nworld, nconmax=self.nconmax, njmax=self.njmax)
+            try:
+                self.d = mjw.put_data(model, mjd, nworld=self.nworld, nconmax=self.nconmax, njmax=self.njmax)
+            except ValueError as e:
+                if "overflow" not in str(e):
+                    raise
+                raise SimulationError(f"the home pose already has more contacts than the buffers hold ({e}); "
+                                      "raise --nconmax (train: override env.nconmax=N), or check that only the "
+                                      "hand's collision geoms collide") from None
             tile = lambda a: wp.array(np.tile(np.asarray(a, np.float32), (self.nworld, 1)), dtype=float)  # noqa: E731
             self._home = {"qpos": mjd.qpos.astype(np.float32).copy(), "qvel": np.zeros(model.nv, np.float32),
                           "ctrl": mjd.ctrl.astype(np.float32).copy()}
