@@ -111,9 +111,9 @@ def test_retarget_cli(synth_root, tmp_path, capsys):
 
 CACHE_HAND_XML = """<mujoco><worldbody>
 <body name="base"><geom type="box" size=".04 .01 .05"/>
-  <body name="f1" pos="0 0 .05"><joint name="f1j" axis="1 0 0" range="0 1.5"/>
+  <body name="f1" pos=".02 0 .05"><joint name="f1j" axis="1 0 0" range="0 1.5"/>
     <geom type="capsule" fromto="0 0 0 0 0 LEN" size=".008"/><site name="f1tip" pos="0 0 .045"/></body>
-  <body name="f2" pos=".02 0 .05" euler="0 30 0"><joint name="f2j" axis="1 0 0" range="0 1.5"/>
+  <body name="f2" pos="0 0 .05" euler="0 -30 0"><joint name="f2j" axis="1 0 0" range="0 1.5"/>
     <geom type="capsule" fromto="0 0 0 0 0 .04" size=".008"/></body>
 </body></worldbody>
 <actuator><position joint="f1j" kp="2"/><position joint="f2j" kp="2"/></actuator></mujoco>"""
