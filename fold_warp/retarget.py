@@ -33,6 +33,7 @@ import numpy as np
 from fold_warp.data.clips import Clip
 from fold_warp.data.demo import LINK_BONES, N_LINKS, SIDES
 from fold_warp.errors import DataError
+from fold_warp.geometry import quat_to_mat
 
 FINGER_TIP_KEYPOINT = {"thumb": 16, "index": 17, "middle": 18, "ring": 19, "pinky": 20}
 KNUCKLES = (1, 4, 7, 10)  # index, middle, pinky, ring MCP
@@ -231,7 +232,10 @@ def _mount_offsets(scene, kin, clip, config):
     mujoco.mj_kinematics(m, d)
     for side in SIDES:
         k = kin[side]
-        R = d.xmat[k.h.bodies[0]].reshape(3, 3)
+        # the hand frame (x = thumb side, z = fingers), which the human wrist frame is matched to: the
+        # root body's frame turned by the hand's `frame:` (user hands whose root body is rotated)
+        fq = k.h.info.extra.get("frame_quat")
+        R = d.xmat[k.h.bodies[0]].reshape(3, 3) @ (np.eye(3) if fq is None else quat_to_mat(np.asarray(fq, float)))
         p0 = d.xpos[k.h.bodies[0]]
         sites = [int(k.h.keypoint_site[i]) for i in KNUCKLES if k.h.keypoint_site[i] >= 0]
         scales[side] = {}

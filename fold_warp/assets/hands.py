@@ -427,7 +427,9 @@ def add_floating_wrist(spec, root: str, kp_pos: float = 1500.0, kv_pos: float = 
         q_inv = np.array([q[0], -q[1], -q[2], -q[3]])
         body.pos, body.quat = [0.0, 0.0, 0.0], list(q_inv)
         body.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
-        axes = _quat_mat(q_inv).T  # world axes e_i in the body frame (rows)
+        # world axis e_i in the body frame is R_body^T e_i = row i of R_body (R_body = R(q_inv));
+        # the transpose (its columns, R_body e_i) moved the slides along R_body^2 e_i
+        axes = _quat_mat(q_inv)
     for name, kind, axis in zip(WRIST_JOINTS, ["slide"] * 3 + ["hinge"] * 3, list(axes) + list(axes)):
         j = body.add_joint()
         j.name, j.axis = name, list(axis)
