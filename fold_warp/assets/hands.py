@@ -448,7 +448,7 @@ def add_floating_wrist(spec, root: str, kp_pos: float = 1500.0, kv_pos: float = 
 
 
 SIDE_KEYS = ("root_body", "fingertips", "keypoints", "wrist_joints", "mjcf", "frame", "collision_groups",
-             "home_wrist", "finger_kp", "finger_kv")
+             "home_wrist", "finger_kp", "finger_kv", "finger_armature", "finger_damping")
 USER_HAND_KEYS = set(SIDE_KEYS) | {"name", "left", "right", "left_mjcf"}
 
 
@@ -821,6 +821,18 @@ def load_user_hand(mjcf: str | Path, spec_yaml: str | Path, side: str = "right")
     act_targets = {a.target for a in spec.actuators}
     fingers = [j.name for j in spec.joints if j.name not in wrist and j.type in (
         mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)]
+    # a URDF carries no armature or damping: its light distal links (a few grams, ~1e-7 kg m^2), driven
+    # only through the mimic coupling, then chatter (real Inspire: 170 rad/s, 2.4 rad past the limits,
+    # 4.4 rad off the coupling in 1 s of sim check): the built-in hands' values where the URDF has none
+    # (set before compiling, so the constraint's inertia estimate includes them); the YAML's always win
+    is_urdf = path.suffix.lower() == ".urdf"
+    for j in spec.joints:
+        if j.name not in fingers:
+            continue
+        if "finger_armature" in cfg or (is_urdf and j.armature == 0):
+            j.armature = float(cfg.get("finger_armature", 2e-3))
+        if "finger_damping" in cfg or (is_urdf and j.damping[0] == 0):
+            j.damping = [float(cfg.get("finger_damping", 0.02)), 0.0, 0.0]
     followers = {e.name1 for e in spec.equalities if e.type == mujoco.mjtEq.mjEQ_JOINT}  # URDF mimic joints
     if not act_targets & set(fingers):  # a URDF has no actuators: position servos on the driving joints
         kp, kv = float(cfg.get("finger_kp", 1.5)), float(cfg.get("finger_kv", 0.05))
