@@ -14,20 +14,20 @@ from fold_warp.errors import FoldError
 
 REPO_ASSETS = Path(__file__).resolve().parent.parent / "assets"
 
-# stages of the quickstart and whether this version builds them
-QUICKSTART_STAGES = [
-    ("assets: built-in hands, objects, bimanual scene", True),
-    ("simulation check: batched MuJoCo-Warp vs C MuJoCo", True),
-    ("demonstrations: synthetic ARCTIC-format generator and loaders", True),
-    ("retargeting to the robot hands", True),
-    ("compensatory force field: contact map, wrench, batched QP", True),
-    ("FoldEnv: rewards, VOC curriculum, observations, field in the loop", True),
-    ("hand imitator (stage 1 PPO)", True),
-    ("offline field dataset and field encoder", True),
-    ("residual policy with VOC curriculum (stage 2 PPO)", True),
-    ("zero-assistance evaluation and report", True),
-    ("USD export of a rollout", True),
-]
+# stages of the pipeline the quickstart runs
+QUICKSTART_STAGES = (
+    "assets: built-in hands, objects, bimanual scene",
+    "simulation check: batched MuJoCo-Warp vs C MuJoCo",
+    "demonstrations: synthetic ARCTIC-format generator and loaders",
+    "retargeting to the robot hands",
+    "compensatory force field: contact map, wrench, batched QP",
+    "FoldEnv: rewards, VOC curriculum, observations, field in the loop",
+    "hand imitator (stage 1 PPO)",
+    "offline field dataset and field encoder",
+    "residual policy with VOC curriculum (stage 2 PPO)",
+    "zero-assistance evaluation and report",
+    "USD export of a rollout",
+)
 
 
 def _add_hand_args(p, hand_default="allegro"):
@@ -436,8 +436,8 @@ def cmd_quickstart(args):
     if args.task and not args.root:
         raise FoldError("quickstart --task needs --root (a demo source); without both it runs the synthetic default")
     print("fold-warp quickstart: stages of the FoLD pipeline")
-    for name, built in QUICKSTART_STAGES:
-        print(f"  [{'built' if built else 'not built yet'}] {name}")
+    for name in QUICKSTART_STAGES:
+        print(f"  - {name}")
     res = sim_check("allegro", "box", nworld=4, steps=30, device=args.device)
     print("\n[1/6] simulation check (allegro + box, 4 worlds, 30 control steps):")
     _print(res, False)
@@ -509,9 +509,6 @@ def cmd_quickstart(args):
     print(f"  {'plots':>14}: " + ", ".join(rep["plots"]))
     print("\nThe quickstart preset trains for a handful of epochs only: the numbers show the pipeline working,\n"
           "not FoLD's results. Next: `fold-warp train pipeline --preset paper --device cuda ...` (README).")
-    missing = [n for n, b in QUICKSTART_STAGES if not b]
-    if missing:
-        print(f"\n{len(missing)} stages are not built yet in this version: " + "; ".join(missing))
     return 0
 
 

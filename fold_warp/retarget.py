@@ -44,15 +44,12 @@ FORMAT_VERSION = 1
 
 @dataclass(frozen=True)
 class RetargetConfig:
-    tip_weight: float = 1.0
-    knuckle_weight: float = 0.2
     damping: float = 1e-4  # LM damping (m^2 / rad^2)
     iters_first: int = 60
     iters: int = 12
     smooth_sigma: float = 1.0  # control steps; 0 = no smoothing
     penetration_tol: float = 0.002  # m
     repair_iters: int = 25
-    wrist_reg: float = 0.05  # weight of the wrist's deviation from the human wrist in the repair
     mount_offset: tuple | None = None  # hand frame, m; None = align the knuckle rows
 
     def key(self) -> str:

@@ -1,5 +1,5 @@
-"""Batched force-allocation QP: assembly (paper Alg. 1) and a structure-exploiting interior-point
-solver, one thread per world, FP64.
+"""Batched force-allocation QP (paper eq. 6, Alg. 1): its FP64 inputs from the simulator and a
+structure-exploiting interior-point solver, one thread per world, FP64.
 
 Problem per world (object frame), k = active anchors (mask != 0):
 
@@ -29,10 +29,9 @@ from __future__ import annotations
 
 import warp as wp
 
-vec5d = wp.types.vector(length=5, dtype=wp.float64)
-vec6d = wp.types.vector(length=6, dtype=wp.float64)
+from fold_warp.kernels.types import vec4d, vec5d, vec6, vec6d
+
 mat66d = wp.types.matrix(shape=(6, 6), dtype=wp.float64)
-vec4d = wp.types.vector(length=4, dtype=wp.float64)
 
 
 @wp.func
@@ -458,67 +457,11 @@ def alloc_work(nworld: int, nanchor: int, device) -> dict:
     return work
 
 
-# ------------------------------------------------------------------ assembly (Alg. 1)
-@wp.kernel
-def _assemble(
-    pos: wp.array2d(dtype=wp.vec3d), nrm: wp.array2d(dtype=wp.vec3d), mask: wp.array2d(dtype=wp.int32),
-    wrench: wp.array(dtype=vec6d), mu: wp.float64, fmax: wp.float64,
-    G: wp.array3d(dtype=wp.float64), g: wp.array2d(dtype=wp.float64), C: wp.array3d(dtype=wp.float64),
-    lower: wp.array2d(dtype=wp.float64), upper: wp.array2d(dtype=wp.float64),
-):
-    """Per (world, anchor): G's 6x3 block, g = -G^T w (identity basis), the 5 constraint rows
-    (object frame) with bounds; masked anchors get rows fixing f to zero (first 3 rows = I, bounds 0)."""
-    w, a = wp.tid()
-    c = pos[w, a]
-    wr = wrench[w]
-    for j in range(3):
-        e = wp.vec3d()
-        e[j] = wp.float64(1.0)
-        t = wp.cross(c, e)
-        for i in range(3):
-            G[w, i, 3 * a + j] = e[i]
-            G[w, i + 3, 3 * a + j] = t[i]
-        g[w, 3 * a + j] = -(wr[j] + t[0] * wr[3] + t[1] * wr[4] + t[2] * wr[5])
-    R = tangent_basis(wp.normalize(nrm[w, a]))
-    n = wp.vec3d(R[0, 0], R[1, 0], R[2, 0])
-    t1 = wp.vec3d(R[0, 1], R[1, 1], R[2, 1])
-    t2 = wp.vec3d(R[0, 2], R[1, 2], R[2, 2])
-    inf = wp.float64(1e30)
-    zero = wp.float64(0.0)
-    if mask[w, a] != 0:
-        for i in range(3):
-            C[w, 5 * a + 0, 3 * a + i] = n[i]
-            C[w, 5 * a + 1, 3 * a + i] = t1[i] - mu * n[i]
-            C[w, 5 * a + 2, 3 * a + i] = -t1[i] - mu * n[i]
-            C[w, 5 * a + 3, 3 * a + i] = t2[i] - mu * n[i]
-            C[w, 5 * a + 4, 3 * a + i] = -t2[i] - mu * n[i]
-        lower[w, 5 * a] = zero
-        upper[w, 5 * a] = fmax
-        for r in range(1, 5):
-            lower[w, 5 * a + r] = -inf
-            upper[w, 5 * a + r] = zero
-    else:
-        for r in range(5):
-            for i in range(3):
-                C[w, 5 * a + r, 3 * a + i] = zero
-            lower[w, 5 * a + r] = zero
-            upper[w, 5 * a + r] = zero
-        for i in range(3):
-            C[w, 5 * a + i, 3 * a + i] = wp.float64(1.0)
-
-
-def assemble(pos, nrm, mask, wrench, mu, fmax, G, g, C, lower, upper) -> None:
-    """G (B, 6, 3N), g (B, 3N), C (B, 5N, 3N) block-diagonal, lower/upper (B, 5N)."""
-    wp.launch(_assemble, dim=(pos.shape[0], pos.shape[1]),
-              inputs=[pos, nrm, mask, wrench, wp.float64(mu), wp.float64(fmax)],
-              outputs=[G, g, C, lower, upper], device=pos.device)
-
-
 # ------------------------------------------------------------------ inputs from the simulator
 @wp.kernel
 def _qp_inputs(
     obj_pos: wp.array2d(dtype=wp.vec3), obj_nrm: wp.array2d(dtype=wp.vec3), mask_in: wp.array2d(dtype=wp.int32),
-    cmd: wp.array(dtype=wp.types.vector(length=6, dtype=float)), anchor_pos: wp.array(dtype=wp.vec3),
+    cmd: wp.array(dtype=vec6), anchor_pos: wp.array(dtype=wp.vec3),
     anchor_nrm: wp.array(dtype=wp.vec3), anchor_part: wp.array(dtype=int), alpha: wp.array(dtype=float),
     use_alpha: int,
     pos: wp.array2d(dtype=wp.vec3d), nrm: wp.array2d(dtype=wp.vec3d), mask: wp.array2d(dtype=wp.int32),
@@ -535,7 +478,7 @@ def _qp_inputs(
         if anchor_part[a] == 0:
             c = wp.cos(alpha[w])
             s = wp.sin(alpha[w])
-            # R_z(-alpha): axis-angle [0, 0, -1] * alpha
+            # R_z(-alpha): the axis-angle types.HINGE_AXIS * alpha, written out for that axis
             p = wp.vec3(c * p[0] + s * p[1], -s * p[0] + c * p[1], p[2])
             nn = wp.vec3(c * nn[0] + s * nn[1], -s * nn[0] + c * nn[1], nn[2])
     pos[w, a] = wp.vec3d(wp.float64(p[0]), wp.float64(p[1]), wp.float64(p[2]))

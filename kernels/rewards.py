@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import warp as wp
 from mujoco_warp._src.support import contact_force_fn  # noqa: PLC2701 - per-contact force decode
-from mujoco_warp._src.types import vec5
+
+from fold_warp.kernels.types import vec5
 
 
 @wp.kernel

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import warp as wp
 
-vec6 = wp.types.vector(length=6, dtype=float)
-vec7 = wp.types.vector(length=7, dtype=float)
+from fold_warp.kernels.types import HINGE_AXIS, vec6, vec7
+
+_HINGE = wp.constant(wp.vec3(*HINGE_AXIS))
 
 
 @wp.func
@@ -80,7 +81,7 @@ def _resultants(forces: wp.array2d(dtype=wp.vec3), pos: wp.array2d(dtype=wp.vec3
     t = wp.cross(pos[w, a], f)
     hinge = float(0.0)
     if part[a] == 0:
-        hinge = -t[2]  # about the hinge axis [0, 0, -1]
+        hinge = wp.dot(t, _HINGE)  # the torque about the hinge axis
     wp.atomic_add(total, w, vec6(f[0], f[1], f[2], t[0], t[1], t[2]))
     wp.atomic_add(generalized, w, vec7(f[0], f[1], f[2], t[0], t[1], t[2], hinge))
 

@@ -48,7 +48,7 @@ def test_proxsuite_answer_satisfies_an_independent_kkt_check():
     probs = solver.build(P, Nn, mask, w)
     _, info = solver(P, Nn, mask, w)
     for b, pr in enumerate(probs):
-        H, g, C, lo, hi, act, _ = pr
+        H, g, C, lo, hi, act = pr
         _, x, _, z = solver._prev[b]
         scale = max(1.0, np.abs(g).max())
         assert ProxSuiteAllocator.kkt_residual(H, g, C, lo, hi, x, z) < 1e-6 * scale
@@ -91,15 +91,6 @@ def test_warm_start_reproduces_the_solution_in_fewer_iterations():
     o2, o3 = objective(f2, P, w * 1.01), objective(f3, P, w * 1.01)
     assert (np.abs(o2 - o3) <= 1e-3 * o3 + 1e-6).all()
     assert i2.iterations.sum() <= i1.iterations.sum()
-
-
-def test_edge_basis_gives_the_same_field():
-    P, Nn, mask, w = _instances("waffleiron", 3, 6)
-    fi, _ = ProxSuiteAllocator(eps_abs=1e-10)(P, Nn, mask, w)
-    fe, ie = ProxSuiteAllocator(eps_abs=1e-10, basis="edges")(P, Nn, mask, w)
-    oi, oe = objective(fi, P, w), objective(fe, P, w)
-    assert (np.abs(oi - oe) <= 1e-4 * oi + 1e-7).all()
-    assert violation(fe, Nn, mask).max() < 1e-6
 
 
 def test_inputs_are_checked():
@@ -245,3 +236,70 @@ def test_old_ipm_kernel_still_available():
     assert (on <= o * (1 + 1e-6) + 1e-9).all()
     with pytest.raises(AllocationError, match="method"):
         WarpAllocator(4, 256, "cpu", method="admm")
+
+
+_OMP_PROBE = r"""
+import json, os, sys
+seen = {}
+
+
+class Spy:  # records the environment at the moment ProxSuite is imported
+    def find_spec(self, name, path=None, target=None):
+        if name == "proxsuite":
+            seen["omp"] = os.environ.get("OMP_NUM_THREADS")
+
+
+sys.meta_path.insert(0, Spy())
+import numpy as np
+import torch  # noqa: F401  (as in training: torch's libgomp.so.1 loads before ProxSuite)
+
+import fold_warp.field.allocation as A
+from fold_warp.field.allocation import ProxSuiteAllocator, _gomp, _openmp_threads
+
+calls = []
+
+
+class Solving:  # the team size the solves run with
+    def __init__(self, n):
+        self.cm = _openmp_threads(n)
+
+    def __enter__(self):
+        self.cm.__enter__()
+        calls.append(_gomp().omp_get_max_threads())
+
+    def __exit__(self, *exc):
+        return self.cm.__exit__(*exc)
+
+
+A._openmp_threads = Solving
+rng = np.random.default_rng(0)
+P = rng.normal(0, 0.05, (3, 8, 3))
+N = -P / np.linalg.norm(P, axis=-1, keepdims=True)
+f, info = ProxSuiteAllocator(threads=2)(P, N, np.ones((3, 8), bool), rng.normal(size=(3, 6)))
+lib = _gomp()
+before = lib.omp_get_max_threads()
+with _openmp_threads(1):
+    inside = lib.omp_get_max_threads()
+print(json.dumps({"at_import": seen.get("omp"), "after": os.environ.get("OMP_NUM_THREADS"), "status": info.status.tolist(),
+                  "before": before, "inside": inside, "restored": lib.omp_get_max_threads(),
+                  "solving": calls}))
+"""
+
+
+def test_proxsuite_openmp_threads_do_not_oversubscribe():
+    """With OMP_NUM_THREADS unset, ProxSuite is imported with it set to 1 (for the import only: the
+    environment is unchanged after), and its solves run with the calling thread's OpenMP team size 1,
+    restored afterwards; solve_in_parallel gets its thread count explicitly."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", _OMP_PROBE], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["at_import"] == "1" and r["after"] is None
+    assert r["status"] == [0, 0, 0]
+    assert r["inside"] == 1 and r["restored"] == r["before"]
+    assert r["solving"] == [1]

@@ -180,7 +180,7 @@ def _proxsuite_kkt_jvp(P, Nn, mask, w, dP, dW, act_tol=1e-6):
     assert (info.status == 0).all()
     out = np.zeros_like(P)
     for b, pr in enumerate(probs):
-        H, g, C, lo, hi, act, _ = pr
+        H, g, C, lo, hi, act = pr
         _, x, _, z = solver._prev[b]
         A = C[np.abs(z) > act_tol * np.abs(z).max(initial=1e-300)]
         G = wrench_matrix(P[b, act])
@@ -255,7 +255,8 @@ def _states(B, seed):
 def test_corrective_wrench_torch_matches_the_kernel_and_its_tape():
     import warp as wp
 
-    from fold_warp.kernels.wrench import corrective_wrench, vec6
+    from fold_warp.kernels.types import vec6
+    from fold_warp.kernels.wrench import corrective_wrench
     from fold_warp.sim.batch import init_warp
 
     init_warp()

@@ -1,5 +1,6 @@
 """Field kernels against NumPy references on random inputs; gradients against finite differences."""
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -11,24 +12,25 @@ init_warp()
 
 from fold_warp.kernels import contact_map as cm  # noqa: E402
 from fold_warp.kernels import qp  # noqa: E402
+from fold_warp.kernels import types  # noqa: E402
 from fold_warp.kernels import wrench as wk  # noqa: E402
-from fold_warp.field.allocation import admissible_set, tangent_basis, wrench_matrix  # noqa: E402
+from fold_warp.field.allocation import tangent_basis, wrench_matrix  # noqa: E402
 
 RNG = np.random.default_rng(7)
 
 
 def _np_sdf(kind, size, p):
-    if kind == 2:
+    if kind == types.GEOM_SPHERE:
         return np.linalg.norm(p, axis=-1) - size[0]
-    if kind == 3:
+    if kind == types.GEOM_CAPSULE:
         q = p.copy()
         q[:, 2] -= np.clip(p[:, 2], -size[1], size[1])
         return np.linalg.norm(q, axis=-1) - size[0]
-    if kind == 5:
+    if kind == types.GEOM_CYLINDER:
         dx = np.linalg.norm(p[:, :2], axis=-1) - size[0]
         dz = np.abs(p[:, 2]) - size[1]
         return np.hypot(np.maximum(dx, 0), np.maximum(dz, 0)) + np.minimum(np.maximum(dx, dz), 0)
-    if kind in (6, 7):
+    if kind in (types.GEOM_BOX, types.GEOM_MESH):  # the mesh: a box's six face planes
         q = np.abs(p) - size
         return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
     raise ValueError(kind)
@@ -41,7 +43,8 @@ def _sdf_kernel(kind: int, size: wp.vec3, pts: wp.array(dtype=wp.vec3), planes: 
     out[i] = cm.geom_sdf(kind, size, pts[i], planes, 0, nplane)
 
 
-@pytest.mark.parametrize("kind", [2, 3, 4, 5, 6, 7])
+@pytest.mark.parametrize("kind", [int(getattr(mujoco.mjtGeom, "mjGEOM_" + k))
+                                  for k in ("SPHERE", "CAPSULE", "ELLIPSOID", "CYLINDER", "BOX", "MESH")])
 def test_geom_sdf_matches_numpy(kind):
     size = np.array([0.03, 0.05, 0.02], np.float32)
     pts = RNG.uniform(-0.1, 0.1, (500, 3)).astype(np.float32)
@@ -55,7 +58,7 @@ def test_geom_sdf_matches_numpy(kind):
                                           wp.array(planes, dtype=wp.vec4, device="cpu"), 6], outputs=[out],
               device="cpu")
     got = out.numpy()
-    if kind == 4:  # ellipsoid: the standard bound, exact sign, exact on the axes
+    if kind == types.GEOM_ELLIPSOID:  # the standard bound, exact sign, exact on the axes
         r = np.linalg.norm(pts / size, axis=-1)
         assert ((got < 0) == (r < 1)).all()
         on_axis = np.array([[0.05, 0, 0], [0, 0.0, -0.04]], np.float32)
@@ -65,7 +68,7 @@ def test_geom_sdf_matches_numpy(kind):
         np.testing.assert_allclose(out.numpy()[:2], [0.02, 0.02], atol=1e-6)
         return
     ref = _np_sdf(kind, size, pts.astype(np.float64))
-    if kind == 7:  # planes: exact inside and where the nearest box feature is a face, a lower bound elsewhere
+    if kind == types.GEOM_MESH:  # planes: exact inside and where the nearest box feature is a face, a lower bound elsewhere
         inside = ref <= 0
         np.testing.assert_allclose(got[inside], ref[inside], atol=1e-6)
         assert (got <= ref + 1e-6).all()
@@ -238,7 +241,7 @@ def test_resultants_and_gradients():
     ref = np.einsum("bij,bj->bi", G, f.reshape(B, -1).astype(np.float64))
     np.testing.assert_allclose(tot.numpy(), ref, rtol=1e-5, atol=1e-4)
     top = part == 0
-    hinge = -np.cross(p[:, top], f[:, top])[..., 2].sum(-1)
+    hinge = (np.cross(p[:, top], f[:, top]) @ np.asarray(types.HINGE_AXIS)).sum(-1)  # torque about the hinge
     np.testing.assert_allclose(gen.numpy()[:, 6], hinge, rtol=1e-5, atol=1e-4)
     np.testing.assert_allclose(gen.numpy()[:, :6], ref, rtol=1e-5, atol=1e-4)
     wgt = RNG.normal(size=(B, 7)).astype(np.float32)
@@ -252,37 +255,56 @@ def test_resultants_and_gradients():
     np.testing.assert_allclose(fa.grad.numpy().reshape(B, -1), np.einsum("bij,bi->bj", Gh, wgt), rtol=1e-4, atol=1e-4)
 
 
-def test_assembly_matches_admissible_set_and_G():
-    B, N = 2, 12
-    p = RNG.normal(0, 0.1, (B, N, 3))
-    n = RNG.normal(size=(B, N, 3))
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    m = (RNG.uniform(size=(B, N)) < 0.6).astype(np.int32)
-    w = RNG.normal(size=(B, 6))
-    dev = "cpu"
-    G = wp.zeros((B, 6, 3 * N), dtype=wp.float64, device=dev)
-    g = wp.zeros((B, 3 * N), dtype=wp.float64, device=dev)
-    C = wp.zeros((B, 5 * N, 3 * N), dtype=wp.float64, device=dev)
-    lo = wp.zeros((B, 5 * N), dtype=wp.float64, device=dev)
-    hi = wp.zeros((B, 5 * N), dtype=wp.float64, device=dev)
-    qp.assemble(wp.array(p, dtype=wp.vec3d, device=dev), wp.array(n, dtype=wp.vec3d, device=dev),
-                wp.array(m, dtype=wp.int32, device=dev), wp.array(w, dtype=qp.vec6d, device=dev), 0.5, 100.0,
-                G, g, C, lo, hi)
-    Gr = wrench_matrix(p)
-    np.testing.assert_allclose(G.numpy(), Gr, atol=1e-12)
-    np.testing.assert_allclose(g.numpy(), -np.einsum("bij,bi->bj", Gr, w), atol=1e-12)
-    Cr, lr, ur = admissible_set(n, 0.5, 100.0)
-    Cg, lg, ug = C.numpy(), lo.numpy(), hi.numpy()
-    for b in range(B):
-        for a in range(N):
-            blk = Cg[b, 5 * a:5 * a + 5, 3 * a:3 * a + 3]
-            if m[b, a]:
-                np.testing.assert_allclose(blk, Cr[b, a], atol=1e-12)
-                np.testing.assert_allclose(lg[b, 5 * a:5 * a + 5], np.where(np.isinf(lr[b, a]), -1e30, lr[b, a]))
-                np.testing.assert_allclose(ug[b, 5 * a:5 * a + 5], ur[b, a])
-            else:
-                np.testing.assert_allclose(blk[:3], np.eye(3))
-                assert (lg[b, 5 * a:5 * a + 5] == 0).all() and (ug[b, 5 * a:5 * a + 5] == 0).all()
+def test_qp_inputs_match_numpy():
+    """FP32 simulator quantities -> FP64 QP inputs; at the reference articulation the top part's anchors
+    turn by the axis-angle HINGE_AXIS * alpha (the kernel writes R_z(-alpha) out for that axis)."""
+    from scipy.spatial.transform import Rotation
+
+    B, N = 3, 20
+    f32 = lambda *s: RNG.normal(size=s).astype(np.float32)  # noqa: E731
+    obj_pos, obj_nrm, apos, anrm = f32(B, N, 3), f32(B, N, 3), f32(N, 3), f32(N, 3)
+    part = (RNG.uniform(size=N) < 0.5).astype(np.int32)
+    alpha = RNG.uniform(-1.5, 1.5, B).astype(np.float32)
+    mask = (RNG.uniform(size=(B, N)) < 0.5).astype(np.int32)
+    cmd = f32(B, 6)
+    a = lambda x, t: wp.array(x, dtype=t, device="cpu")  # noqa: E731
+    for use_alpha in (False, True):
+        pos, nrm = wp.zeros((B, N), dtype=wp.vec3d, device="cpu"), wp.zeros((B, N), dtype=wp.vec3d, device="cpu")
+        m, w = wp.zeros((B, N), dtype=wp.int32, device="cpu"), wp.zeros(B, dtype=types.vec6d, device="cpu")
+        qp.qp_inputs(a(obj_pos, wp.vec3), a(obj_nrm, wp.vec3), a(mask, wp.int32), a(cmd, types.vec6),
+                     a(apos, wp.vec3), a(anrm, wp.vec3), a(part, int), a(alpha, float), use_alpha, pos, nrm, m, w)
+        np.testing.assert_array_equal(m.numpy(), mask)
+        np.testing.assert_array_equal(w.numpy(), cmd.astype(np.float64))
+        if not use_alpha:
+            np.testing.assert_array_equal(pos.numpy(), obj_pos.astype(np.float64))
+            np.testing.assert_array_equal(nrm.numpy(), obj_nrm.astype(np.float64))
+            continue
+        for b in range(B):
+            R = Rotation.from_rotvec(np.asarray(types.HINGE_AXIS) * float(alpha[b])).as_matrix()
+            top = part == 0
+            ref_p = np.where(top[:, None], apos.astype(np.float64) @ R.T, apos)
+            ref_n = np.where(top[:, None], anrm.astype(np.float64) @ R.T, anrm)
+            np.testing.assert_allclose(pos.numpy()[b], ref_p, atol=1e-6)
+            np.testing.assert_allclose(nrm.numpy()[b], ref_n, atol=1e-6)
+
+
+def test_shared_types():
+    """One definition of the kernels' shared types; geom codes are MuJoCo's; the contact map, the host
+    tables and MuJoCo-Warp's contact friction agree with them."""
+    from mujoco_warp._src.types import vec5 as mjw_vec5
+
+    from fold_warp.field.anchors import SUPPORTED
+
+    assert (types.GEOM_SPHERE, types.GEOM_CAPSULE, types.GEOM_ELLIPSOID, types.GEOM_CYLINDER, types.GEOM_BOX,
+            types.GEOM_MESH) == tuple(int(getattr(mujoco.mjtGeom, "mjGEOM_" + k))
+                                      for k in ("SPHERE", "CAPSULE", "ELLIPSOID", "CYLINDER", "BOX", "MESH"))
+    assert {int(getattr(mujoco.mjtGeom, "mjGEOM_" + v.upper())) for v in SUPPORTED.values()} == set(SUPPORTED)
+    assert wp.types.types_equal(types.vec5, mjw_vec5)  # kernels/rewards.py reads d.contact.friction with it
+    for t, n, dt in ((types.vec5, 5, wp.float32), (types.vec6, 6, wp.float32), (types.vec7, 7, wp.float32),
+                     (types.vec4d, 4, wp.float64), (types.vec5d, 5, wp.float64), (types.vec6d, 6, wp.float64)):
+        assert t._length_ == n and t._wp_scalar_type_ == dt
+    assert wk.vec6 is types.vec6 and wk.vec7 is types.vec7 and qp.vec6d is types.vec6d and qp.vec5d is types.vec5d
+    assert np.linalg.norm(types.HINGE_AXIS) == 1.0
 
 
 def test_tangent_basis_is_orthonormal_and_matches_kernel():

@@ -21,6 +21,7 @@ a world with non-finite inputs gets a zero field and status 2 (counted, never si
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -275,26 +276,73 @@ def _as_warp_int_mask(mask, nworld: int, device):
     return wp.array(m, dtype=wp.int32, device=device)
 
 
+# ProxSuite's parallelism is `solve_in_parallel(num_threads=threads)`; every other OpenMP region in it
+# (the single-QP solves) should run one thread, else it takes a team of one thread per core on top of
+# the caller's threads. OMP_NUM_THREADS cannot say so once ProxSuite is imported: OpenMP reads it when
+# its runtime loads, which is usually earlier (torch's CPU wheel ships the same libgomp.so.1). So the
+# default is set for ProxSuite's import (a process where ProxSuite loads OpenMP first) and the calling
+# thread's OpenMP team size is set to 1 around each batch of solves (restored after), via libgomp.
+_GOMP = None
+
+
+def _import_proxqp():
+    """ProxSuite's `proxqp`, imported with OMP_NUM_THREADS=1 unless it is set (for the import only, so
+    torch's thread pool and subprocesses see the environment unchanged)."""
+    import sys
+
+    if "proxsuite" in sys.modules or "OMP_NUM_THREADS" in os.environ:
+        from proxsuite import proxqp
+
+        return proxqp
+    os.environ["OMP_NUM_THREADS"] = "1"
+    try:
+        from proxsuite import proxqp
+    finally:
+        os.environ.pop("OMP_NUM_THREADS", None)
+    return proxqp
+
+
+def _gomp():
+    """The process's GNU OpenMP runtime (the one ProxSuite links), or None where there is none."""
+    global _GOMP
+    if _GOMP is None:
+        import ctypes
+
+        try:
+            lib = ctypes.CDLL("libgomp.so.1")
+            lib.omp_get_max_threads.restype = ctypes.c_int
+            _GOMP = lib
+        except (OSError, AttributeError):
+            _GOMP = False
+    return _GOMP or None
+
+
+@contextmanager
+def _openmp_threads(n: int):
+    """The calling thread's OpenMP team size is `n` inside the block, its previous value after."""
+    lib = _gomp()
+    if lib is None:
+        yield
+        return
+    prev = int(lib.omp_get_max_threads())
+    lib.omp_set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        lib.omp_set_num_threads(prev)
+
+
 class ProxSuiteAllocator:
     """The `proxsuite` back-end: dense QPs over the active anchors, solved in parallel on the CPU."""
 
     def __init__(self, mu=MU, fmax=FMAX, lam=LAM, eps_abs: float = 1e-9, max_iter: int = 10000,
-                 threads: int | None = None, basis: str = "identity"):
-        if basis not in ("identity", "edges"):
-            raise AllocationError(f"proxsuite basis {basis!r}: expected 'identity' or 'edges'")
+                 threads: int | None = None):
         self.mu, self.fmax, self.lam, self.eps_abs, self.max_iter = mu, fmax, lam, eps_abs, max_iter
         self.threads = threads or os.cpu_count() or 1
-        self.basis = basis
         self._prev = {}  # world -> (active index bytes, x, y, z) for warm starts
 
-    def _edges(self, R):
-        """(k, 3, 4) friction-pyramid edge basis n + mu (+-t1 +-t2): the same P_k as the facets."""
-        n, t1, t2 = R[..., 0], R[..., 1], R[..., 2]
-        e = [n + self.mu * (s1 * t1 + s2 * t2) for s1 in (1, -1) for s2 in (1, -1)]
-        return np.stack(e, axis=-1)
-
     def build(self, p, n, m, w, part=None):
-        """Per world (H, g, C, l, u, active, Bk) of the QP over the active anchors; a (B, 7) `w` is a
+        """Per world (H, g, C, l, u, active) of the QP over the active anchors; a (B, 7) `w` is a
         generalized force (root wrench + hinge torque, needs `part`)."""
         out = []
         for b in range(len(p)):
@@ -304,46 +352,27 @@ class ProxSuiteAllocator:
                 out.append(None)
                 continue
             G = wrench_matrix(p[b, act])
-            if w.shape[1] == 7:  # generalized force: add the hinge row (top part, axis [0, 0, -1])
+            if w.shape[1] == 7:  # generalized force: add the hinge row (top part's torque about the hinge axis)
+                from fold_warp.kernels.types import HINGE_AXIS  # here: `import fold_warp.field` stays Warp-free
+
                 if part is None:
                     raise AllocationError("a 7-d generalized force needs the anchors' part ids")
                 top = (np.asarray(part)[act] == 0).astype(float)
-                G = np.concatenate([G, (-G[5:6] * np.repeat(top, 3)[None])], 0)
+                G = np.concatenate([G, (np.asarray(HINGE_AXIS) @ G[3:6] * np.repeat(top, 3))[None]], 0)
             C, lo, hi = admissible_set(n[b, act], self.mu, self.fmax)
             k = len(act)
             Cb = np.zeros((5 * k, 3 * k))
             for i in range(k):
                 Cb[5 * i:5 * i + 5, 3 * i:3 * i + 3] = C[i]
             lo, hi = lo.reshape(-1), hi.reshape(-1)
-            Bk = None
-            if self.basis == "edges":
-                E = self._edges(tangent_basis(n[b, act]))  # (k, 3, 4)
-                Bk = np.zeros((3 * k, 4 * k))
-                for i in range(k):
-                    Bk[3 * i:3 * i + 3, 4 * i:4 * i + 4] = E[i]
-                GB = G @ Bk
-                H = GB.T @ GB + self.lam * Bk.T @ Bk
-                g = -GB.T @ w[b]
-                # xi >= 0 and sum(xi) <= fmax per anchor (n . e_j = 1)
-                Cb = np.zeros((5 * k, 4 * k))
-                lo, hi = np.zeros(5 * k), np.zeros(5 * k)
-                for i in range(k):
-                    Cb[5 * i:5 * i + 4, 4 * i:4 * i + 4] = np.eye(4)
-                    Cb[5 * i + 4, 4 * i:4 * i + 4] = 1.0
-                    hi[5 * i:5 * i + 4] = np.inf
-                    hi[5 * i + 4] = self.fmax
-                lo[np.isinf(lo)] = -1e30
-                hi[np.isinf(hi)] = 1e30
-            else:
-                H = G.T @ G + self.lam * np.eye(3 * k)
-                g = -G.T @ w[b]
-                lo = np.where(np.isinf(lo), -1e30, lo)
-            out.append((H, g, Cb, lo, hi, act, Bk))
+            H = G.T @ G + self.lam * np.eye(3 * k)
+            g = -G.T @ w[b]
+            lo = np.where(np.isinf(lo), -1e30, lo)
+            out.append((H, g, Cb, lo, hi, act))
         return out
 
     def __call__(self, p, n, m, w, warm: bool = False, part=None):
-        from proxsuite import proxqp
-
+        proxqp = _import_proxqp()
         B, N, _ = p.shape
         probs = self.build(p, n, m, w, part)
         forces = np.zeros((B, N, 3))
@@ -356,7 +385,7 @@ class ProxSuiteAllocator:
             if pr is None:
                 status[b] = 3 if not m[b].any() else 2
                 continue
-            H, g, C, lo, hi, act, _ = pr
+            H, g, C, lo, hi, act = pr
             qp = qps.init_qp_in_place(H.shape[0], 0, C.shape[0])
             s = qp.settings
             s.eps_abs, s.eps_rel, s.eps_primal_inf, s.eps_dual_inf = self.eps_abs, 0.0, 1e-14, 1e-14
@@ -372,26 +401,24 @@ class ProxSuiteAllocator:
                 idx.append((b, pr, None))
         if not idx:
             return forces, AllocationInfo(status, iters, np.zeros(B), gap)
-        # OMP_NUM_THREADS unset oversubscribes small machines; threads go to solve_in_parallel
-        os.environ.setdefault("OMP_NUM_THREADS", "1")
-        for i, (_, _, guess) in enumerate(idx):
-            if guess is not None:
-                qps.get(i).solve(*guess)
-        cold = [i for i, (_, _, guess) in enumerate(idx) if guess is None]
-        if cold:
-            if len(cold) == len(idx):
-                proxqp.dense.solve_in_parallel(qps, num_threads=self.threads)
-            else:
-                for i in cold:
-                    qps.get(i).solve()
+        with _openmp_threads(1):
+            for i, (_, _, guess) in enumerate(idx):
+                if guess is not None:
+                    qps.get(i).solve(*guess)
+            cold = [i for i, (_, _, guess) in enumerate(idx) if guess is None]
+            if cold:
+                if len(cold) == len(idx):
+                    proxqp.dense.solve_in_parallel(qps, num_threads=self.threads)
+                else:
+                    for i in cold:
+                        qps.get(i).solve()
         solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         for i, (b, pr, _) in enumerate(idx):
             qp = qps.get(i)
             res = qp.results
-            H, g, C, lo, hi, act, Bk = pr
+            act = pr[5]
             x = np.asarray(res.x)
-            f = (Bk @ x) if Bk is not None else x
-            forces[b, act] = f.reshape(-1, 3)
+            forces[b, act] = x.reshape(-1, 3)
             iters[b] = res.info.iter
             gap[b] = res.info.duality_gap
             status[b] = 0 if res.info.status == solved else 4

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from fold_warp.errors import AssetError
+from fold_warp.kernels.types import GEOM_BOX, GEOM_CAPSULE, GEOM_CYLINDER, GEOM_ELLIPSOID, GEOM_MESH, GEOM_SPHERE
 
-SUPPORTED = {2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box", 7: "mesh"}
+SUPPORTED = {GEOM_SPHERE: "sphere", GEOM_CAPSULE: "capsule", GEOM_ELLIPSOID: "ellipsoid",
+             GEOM_CYLINDER: "cylinder", GEOM_BOX: "box", GEOM_MESH: "mesh"}  # what the contact map's SDF handles
 
 
 def hand_geometry(scene, max_planes: int = 64) -> dict:
@@ -19,14 +22,12 @@ def hand_geometry(scene, max_planes: int = 64) -> dict:
              if m.geom_contype[g] or m.geom_conaffinity[g]]
     bad = [g for g in geoms if int(m.geom_type[g]) not in SUPPORTED]
     if bad:
-        import mujoco
-
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in bad]
         raise AssetError(f"contact map: hand geoms {names} have unsupported types; use primitives or convex meshes")
     planes = np.zeros((len(geoms), max_planes, 4), np.float32)
     nplane = np.zeros(len(geoms), np.int32)
     for i, g in enumerate(geoms):
-        if int(m.geom_type[g]) != 7:
+        if int(m.geom_type[g]) != GEOM_MESH:
             continue
         mid = int(m.geom_dataid[g])
         v = m.mesh_vert[m.mesh_vertadr[mid]:m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]

@@ -23,8 +23,15 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import warp as wp
 
 from fold_warp.errors import SimulationError
+from fold_warp.field.allocation import ProxSuiteAllocator, WarpAllocator
+from fold_warp.field.anchors import hand_geometry, neighbours
+from fold_warp.kernels import contact_map as cm
+from fold_warp.kernels import qp
+from fold_warp.kernels import wrench as wk
+from fold_warp.kernels.types import vec6, vec7
 
 
 @dataclass(frozen=True)
@@ -58,12 +65,6 @@ class ForceField:
     STAGES = ("wrench", "contact_map", "qp_inputs", "solve", "resultants")
 
     def __init__(self, scene, sim, clip, config: FieldConfig = FieldConfig()):
-        import warp as wp
-
-        from fold_warp.field.allocation import ProxSuiteAllocator, WarpAllocator
-        from fold_warp.field.anchors import hand_geometry, neighbours
-        from fold_warp.kernels.wrench import vec6, vec7
-
         if config.anchor_articulation not in ("reference", "current"):
             raise SimulationError(f"anchor_articulation {config.anchor_articulation!r}: 'reference' or 'current'")
         if config.solver not in ("warp", "proxsuite"):
@@ -109,8 +110,6 @@ class ForceField:
         self.calls = 0
 
     def _set_step(self, step) -> None:
-        import warp as wp
-
         s = np.broadcast_to(np.asarray(step, dtype=np.int32), (self.nworld,))
         if s.min() < 0 or s.max() >= self.n_steps:
             raise SimulationError(f"force field: step indices must lie in [0, {self.n_steps}) (the clip's length)")
@@ -120,8 +119,6 @@ class ForceField:
         """Update the field for every world; `step`: int or (nworld,) clip indices (None: keep).
         A fixed launch sequence on the field's device, no host synchronisation unless `timed` (or the
         proxsuite solver)."""
-        import warp as wp
-
         with wp.ScopedDevice(self.device):
             self._compute(step, timed)
 
@@ -129,8 +126,6 @@ class ForceField:
         """Worlds in `mask` ((nworld,) bool: torch, NumPy or Warp; None = all) start their next solve
         cold (call it when worlds reset). Not required for correctness: a stale warm start only costs
         time (the solver falls back to its cold path when the warm start does not certify)."""
-        import warp as wp
-
         with wp.ScopedDevice(self.device):
             self.warp_solver.reset_worlds(mask)
             if self.prox_solver is not None:
@@ -148,8 +143,6 @@ class ForceField:
         return {k: w[k].numpy().copy() for k in ("NU", "WOK") if k in w}
 
     def load_warm_state(self, s: dict) -> None:
-        import warp as wp
-
         w = self.warp_solver.work
         with wp.ScopedDevice(self.device):
             for k, v in s.items():
@@ -157,12 +150,6 @@ class ForceField:
                     w[k].assign(wp.array(np.asarray(v), dtype=w[k].dtype, device=self.device))
 
     def _compute(self, step, timed: bool) -> None:
-        import warp as wp
-
-        from fold_warp.kernels import contact_map as cm
-        from fold_warp.kernels import qp
-        from fold_warp.kernels import wrench as wk
-
         if step is not None:
             self._set_step(step)
         c, d, sc = self.config, self.sim.d, self.scene
@@ -213,8 +200,6 @@ class ForceField:
     def capture(self):
         """On CUDA: record one compute() (current step indices, warp solver) as a CUDA graph;
         ``wp.capture_launch(graph)`` then replays the whole pipeline. None on CPU."""
-        import warp as wp
-
         if not str(self.device).startswith("cuda") or self.config.solver != "warp":
             return None
         with wp.ScopedDevice(self.device):

@@ -346,10 +346,6 @@ class BatchSim:
                     self._step_body()
                 self.steps_taken += 1
 
-    def invalidate_graph(self) -> None:
-        """Force a re-capture at the next step (after changing model fields in place)."""
-        self._graph = None
-
     # ---------------------------------------------------------------- resets
     def reset(self, mask=None, qpos=None, qvel=None, ctrl=None) -> None:
         """Reset the worlds selected by `mask` ((nworld,) bool or a list of indices; None = all).
@@ -387,14 +383,6 @@ class BatchSim:
             v = self._wp.to_torch(arr)
             self._views[name], self._views[name + "#ptr"] = v, arr.ptr
         return v
-
-    def contacts(self) -> dict:
-        """Torch views of the active contacts: pos, frame, dist, geom, worldid (first `nacon` rows)."""
-        self._wp.synchronize_device(self.device)
-        n = int(self.d.nacon.numpy()[0])
-        n = min(n, self.d.contact.dist.shape[0])
-        c = self.d.contact
-        return {k: self._wp.to_torch(getattr(c, k))[:n] for k in ("pos", "frame", "dist", "geom", "worldid")}
 
     def numpy(self, name: str) -> np.ndarray:
         """A host copy of a Data field."""

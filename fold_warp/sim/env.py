@@ -22,6 +22,7 @@ from dataclasses import field as dc_field
 import numpy as np
 
 from fold_warp.errors import SimulationError
+from fold_warp.kernels.rewards import contact_stats
 from fold_warp.sim import rewards as R
 
 MODES = ("imitator", "residual", "baseline")
@@ -370,8 +371,6 @@ class FoldEnv:
         import torch
 
         t0 = time.perf_counter() if self.profile is not None else 0.0
-        from fold_warp.kernels.rewards import contact_stats
-
         a = torch.clamp(torch.as_tensor(actions, dtype=torch.float32, device=self.tdev), -1.0, 1.0)
         if a.shape != (self.nworld, self.action_dim):
             raise SimulationError(f"actions: shape {tuple(a.shape)}, expected ({self.nworld}, {self.action_dim})")
