@@ -94,3 +94,22 @@ def test_bad_input_errors(sim, allegro_box):
         sim.torch_view("qposs")
     with pytest.raises(SimulationError, match="nworld"):
         BatchSim(allegro_box.model, 0, "cpu")
+
+
+def test_scripted_ctrl_never_nan_for_actuators_without_a_control_range(allegro_box):
+    """Regression: finger actuators with no ctrlrange made NaN targets in `sim check`."""
+    import copy
+
+    from fold_warp.sim.check import scripted_ctrl
+
+    sc = copy.copy(allegro_box)
+    sc.hands = {k: copy.copy(v) for k, v in allegro_box.hands.items()}
+    h = sc.hands["right"]
+    h.ctrl_lo, h.ctrl_hi = h.ctrl_lo.copy(), h.ctrl_hi.copy()
+    n = len(h.wrist_act)
+    h.ctrl_lo[n], h.ctrl_hi[n] = np.nan, np.nan  # as HandInfo reports an unlimited actuator
+    c = scripted_ctrl(sc, 0.25)
+    assert np.isfinite(c).all()
+    j = sc.model.actuator_trnid[h.finger_act[0], 0]
+    lo, hi = sc.model.jnt_range[j]
+    assert lo <= c[h.finger_act[0]] <= hi and c[h.finger_act[0]] != sc.home_ctrl[h.finger_act[0]]

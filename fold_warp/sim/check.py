@@ -12,9 +12,15 @@ def scripted_ctrl(scene, t: float, period: float = 1.0) -> np.ndarray:
     """Wrists held at home, fingers cycling open -> closed -> open over `period` seconds."""
     ctrl = scene.home_ctrl.copy()
     s = 0.5 * (1.0 - np.cos(2.0 * np.pi * t / period))
+    m = scene.model
     for h in scene.hands.values():
-        lo, hi = h.ctrl_lo[len(h.wrist_act):], h.ctrl_hi[len(h.wrist_act):]
-        ctrl[h.finger_act] = lo + s * (hi - lo)
+        lo, hi = h.ctrl_lo[len(h.wrist_act):].copy(), h.ctrl_hi[len(h.wrist_act):].copy()
+        # an actuator without a control range cycles over its joint's range (never a NaN target)
+        jr = m.jnt_range[m.actuator_trnid[np.asarray(h.finger_act), 0]]
+        bad = ~(np.isfinite(lo) & np.isfinite(hi)) | (hi <= lo)
+        lo[bad], hi[bad] = jr[bad, 0], jr[bad, 1]
+        ok = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+        ctrl[np.asarray(h.finger_act)[ok]] = (lo + s * (hi - lo))[ok]
     return ctrl
 
 
