@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fold_warp.assets.objects import PART_BOTTOM, PART_NAMES, PART_TOP, Anchors, ArticulatedObject
+from fold_warp.assets.objects import PART_BOTTOM, PART_NAMES, PART_TOP, Anchors, ArticulatedObject, add_hinged_pair
 from fold_warp.errors import AssetError
 
 ALPHA_MARGIN = 0.05  # rad above the data's largest articulation (and below its smallest when negative)
@@ -167,21 +167,9 @@ class DemoObject(ArticulatedObject):
             g.density = 0.0
             g.mass = 0.0
 
-        root = parent.add_body()
-        root.name = f"{prefix}bottom"
-        root.add_freejoint().name = f"{prefix}root"
-        add_part(root, PART_BOTTOM, self.rgba_bottom)
-        top = root.add_body()
-        top.name = f"{prefix}top"
-        hinge = top.add_joint()
-        hinge.name = f"{prefix}hinge"
-        hinge.type = mujoco.mjtJoint.mjJNT_HINGE
-        hinge.axis = [0.0, 0.0, -1.0]
-        hinge.range = list(self.alpha_range)
-        hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        hinge.damping = [self.hinge_damping, 0.0, 0.0]
-        hinge.armature = 1e-4
-        add_part(top, PART_TOP, self.rgba_top)
+        add_hinged_pair(parent, prefix, self.alpha_range, self.hinge_damping,
+                        lambda body: add_part(body, PART_BOTTOM, self.rgba_bottom),
+                        lambda body: add_part(body, PART_TOP, self.rgba_top))
 
     def build_spec(self):
         import mujoco

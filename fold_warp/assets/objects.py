@@ -156,6 +156,31 @@ class Anchors:
         return len(self.pos)
 
 
+def add_hinged_pair(parent, prefix: str, alpha_range, damping: float, fill_bottom, fill_top,
+                    armature: float = 1e-4):
+    """The bodies of a two-part articulated object under an MjSpec body or frame: `<prefix>bottom` on a
+    free joint `<prefix>root`, and `<prefix>top` on the hinge `<prefix>hinge` (the object-frame axis
+    [0, 0, -1] through the origin, qpos = alpha, ARCTIC's convention, limited to `alpha_range`);
+    `fill_bottom(body)` / `fill_top(body)` add each part's geoms and inertia."""
+    import mujoco
+
+    root = parent.add_body()
+    root.name = f"{prefix}bottom"
+    root.add_freejoint().name = f"{prefix}root"
+    fill_bottom(root)
+    top = root.add_body()
+    top.name = f"{prefix}top"
+    hinge = top.add_joint()
+    hinge.name = f"{prefix}hinge"
+    hinge.type = mujoco.mjtJoint.mjJNT_HINGE
+    hinge.axis = [0.0, 0.0, -1.0]
+    hinge.range = list(alpha_range)
+    hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    hinge.damping = [float(damping), 0.0, 0.0]
+    hinge.armature = float(armature)
+    fill_top(top)
+
+
 @dataclass(frozen=True)
 class ArticulatedObject:
     """A two-part hinged object: `bottom` (root) and `top` (rotates by R_z(-alpha))."""
@@ -249,21 +274,9 @@ class ArticulatedObject:
                 g.contype = 1
                 g.conaffinity = 3
 
-        root = parent.add_body()
-        root.name = f"{prefix}bottom"
-        root.add_freejoint().name = f"{prefix}root"
-        add_geoms(root, self.bottom, self.mass_bottom, self.rgba_bottom, "bottom")
-        top = root.add_body()
-        top.name = f"{prefix}top"
-        hinge = top.add_joint()
-        hinge.name = f"{prefix}hinge"
-        hinge.type = mujoco.mjtJoint.mjJNT_HINGE
-        hinge.axis = [0.0, 0.0, -1.0]
-        hinge.range = list(self.alpha_range)
-        hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        hinge.damping = [0.02, 0.0, 0.0]
-        hinge.armature = 1e-4
-        add_geoms(top, self.top, self.mass_top, self.rgba_top, "top")
+        add_hinged_pair(parent, prefix, self.alpha_range, 0.02,
+                        lambda body: add_geoms(body, self.bottom, self.mass_bottom, self.rgba_bottom, "bottom"),
+                        lambda body: add_geoms(body, self.top, self.mass_top, self.rgba_top, "top"))
 
     def build_spec(self):
         """A standalone MjSpec holding just this object (root body `bottom`)."""
