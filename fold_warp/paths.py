@@ -15,3 +15,23 @@ def configs_dir() -> Path:
     from importlib.resources import files
 
     return Path(str(files("fold_warp.configs")))
+
+
+def writable_folder(path) -> tuple:
+    """(nearest existing ancestor folder of `path`, None) when a file can be created there, probed
+    with a temporary file that is removed again; (folder, reason) when it cannot."""
+    import os
+    import tempfile
+
+    folder = Path(path)
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        return folder, f"{folder} is not a folder"
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".fold_warp_write_test_")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        return folder, f"the folder {folder} is not writable ({e.strerror or e})"
+    return folder, None

@@ -112,14 +112,15 @@ def _wrist_rot(euler_xyz) -> np.ndarray:
     return Rotation.from_euler("XYZ", euler_xyz).as_matrix()
 
 
-def continuous_euler_xyz(rots: np.ndarray) -> np.ndarray:
+def continuous_euler_xyz(rots: np.ndarray, seed=None) -> np.ndarray:
     """Intrinsic XYZ Euler angles (the floating wrist's hinges) without jumps between frames:
-    per frame the closer of the two solutions to the previous one, unwrapped by 2 pi."""
+    per frame the closer of the two solutions to the previous one (to `seed` (3,) for the first,
+    default its own principal angles), unwrapped by 2 pi."""
     from scipy.spatial.transform import Rotation
 
     e = Rotation.from_matrix(rots).as_euler("XYZ")
     out = np.empty_like(e)
-    prev = e[0]
+    prev = e[0] if seed is None else np.asarray(seed, np.float64)
     for i, a in enumerate(e):
         alt = np.array([a[0] + np.pi, np.pi - a[1], a[2] + np.pi])
         best = None

@@ -18,13 +18,12 @@ t = k / 60 s and the trajectory starts where the robot should be before it start
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from fold_warp.errors import FoldError
-from fold_warp.geometry import mat_to_quat, quat_mul, quat_to_mat
+from fold_warp.geometry import quat_mul, quat_to_mat
 
 SIDES = ("left", "right")
 PREFIX = {"left": "lh_", "right": "rh_"}
@@ -162,22 +161,14 @@ def check_rate(rate_hz) -> float:
 
 def check_out_dir(out) -> Path:
     """A folder that exists or can be made and is writable (probed with a temporary file)."""
-    import tempfile
+    from fold_warp.paths import writable_folder
 
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise _err(f"--out {out} is a file; expected a folder")
-    folder = out
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    if not folder.is_dir():
-        raise _err(f"cannot write {out}: {folder} is not a folder")
-    try:
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=".fold_warp_write_test_")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise _err(f"cannot write {out}: the folder {folder} is not writable ({e.strerror or e})") from None
+    _, why = writable_folder(out)
+    if why:
+        raise _err(f"cannot write {out}: {why}")
     return out
 
 
@@ -362,7 +353,7 @@ def wrist_joints_from_poses(scene, side: str, pos: np.ndarray, quat: np.ndarray,
     """Inverse of `wrist_target_poses` for the floating wrist (tx, ty, tz slides then rx, ry, rz hinges
     about the root body's x, y, z): (N, 6) joint values, Euler branch and 2 pi wraps chosen closest
     to the previous frame, starting from `seed` (6,)."""
-    from scipy.spatial.transform import Rotation
+    from fold_warp.retarget import continuous_euler_xyz
 
     m = scene.model
     h = scene.hands[side]
@@ -376,17 +367,8 @@ def wrist_joints_from_poses(scene, side: str, pos: np.ndarray, quat: np.ndarray,
                    "world; cannot turn poses back into its joint targets")
     t = (pos - b) @ Rb
     Rl = np.einsum("ji,njk->nik", Rb, quat_to_mat(quat))
-    e = Rotation.from_matrix(Rl).as_euler("XYZ")
     out = np.empty((len(pos), 6))
-    prev = np.asarray(seed, np.float64)[3:]
-    for k, a in enumerate(e):
-        alt = np.array([a[0] + np.pi, np.pi - a[1], a[2] + np.pi])
-        best = None
-        for cand in (a, alt):
-            c = cand + 2 * np.pi * np.round((prev - cand) / (2 * np.pi))
-            if best is None or np.abs(c - prev).sum() < np.abs(best - prev).sum():
-                best = c
-        out[k, 3:] = prev = best
+    out[:, 3:] = continuous_euler_xyz(Rl, seed=np.asarray(seed, np.float64)[3:])
     out[:, :3] = t
     return out
 

@@ -25,25 +25,16 @@ def check_usd_path(out) -> Path:
     """The output of an export, checked before any work and without writing anything: a .usda / .usd
     (/ .usdc) name, not a folder, under a folder that exists or can be made and is writable (probed
     with a temporary file, removed again)."""
-    import tempfile
+    from fold_warp.paths import writable_folder
 
     out = Path(out)
     if out.suffix.lower() not in USD_SUFFIXES:
         raise FoldError(f"export-usd: --out {out}: expected a file name ending in .usda or .usd (.usdc: binary)")
     if out.is_dir():
         raise FoldError(f"export-usd: --out {out} is a folder; expected a .usda or .usd file name")
-    folder = out.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    if not folder.is_dir():
-        raise FoldError(f"export-usd: cannot write {out}: {folder} is not a folder")
-    try:
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=".fold_warp_write_test_")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise FoldError(f"export-usd: cannot write {out}: the folder {folder} is not writable "
-                        f"({e.strerror or e})") from None
+    _, why = writable_folder(out.parent)
+    if why:
+        raise FoldError(f"export-usd: cannot write {out}: {why}")
     return out
 
 
