@@ -29,27 +29,12 @@ import time
 import numpy as np
 
 
-def _states(scene, clip, ref, nworld: int, offset: int = 0, seed: int = 0):
-    """Like fold_warp.profiling.field_states, `offset` clip steps later (same object perturbation)."""
-    from scipy.spatial.transform import Rotation
-
-    rng = np.random.default_rng(seed)
-    steps = np.linspace(0, clip.n_steps - 2, nworld).astype(np.int64)
-    steps = np.minimum(steps + offset, clip.n_steps - 2)
-    q = ref.qpos[steps].copy()
-    a = scene.obj_root_qpos
-    q[:, a:a + 3] += rng.normal(0, 0.005, (nworld, 3))
-    rot = Rotation.from_rotvec(rng.normal(0, 0.03, (nworld, 3))) * Rotation.from_quat(q[:, a + 3:a + 7][:, [1, 2, 3, 0]])
-    q[:, a + 3:a + 7] = rot.as_quat()[:, [3, 0, 1, 2]]
-    return steps, q
-
-
 def _set_state(ff, scene, clip, ref, offset: int) -> None:
-    import mujoco_warp as mjw
+    from fold_warp.profiling import field_states
 
-    steps, q = _states(scene, clip, ref, ff.nworld, offset)
+    steps, q = field_states(scene, clip, ref, ff.nworld, offset=offset)
     ff.sim.reset(qpos=q)
-    mjw.kinematics(ff.sim.m, ff.sim.d)
+    ff.sim.kinematics()
     ff._set_step(steps)
 
 

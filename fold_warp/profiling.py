@@ -32,12 +32,14 @@ def field_setup(hand: str = "allegro", task: str = "box-30-230-s01-use_01", nanc
     return scene, clip, retarget(scene, clip, progress=progress)
 
 
-def field_states(scene, clip, ref, nworld: int, seed: int = 0):
-    """(steps (nworld,), qpos (nworld, nq)): reference states with the object perturbed."""
+def field_states(scene, clip, ref, nworld: int, seed: int = 0, offset: int = 0):
+    """(steps (nworld,), qpos (nworld, nq)): reference states with the object perturbed (the same
+    perturbation for every `offset`: clip steps later, for consecutive control steps)."""
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(seed)
     steps = np.linspace(0, clip.n_steps - 2, nworld).astype(np.int64)
+    steps = np.minimum(steps + offset, clip.n_steps - 2)
     q = ref.qpos[steps].copy()
     a = scene.obj_root_qpos
     q[:, a:a + 3] += rng.normal(0, 0.005, (nworld, 3))

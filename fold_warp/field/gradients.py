@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from fold_warp.field.allocation import FMAX, LAM, MU, AllocationError, allocate
+from fold_warp.sim.rewards import quat_apply_inv, quat_conj, quat_mul
 
 __all__ = ["allocate_differentiable", "corrective_wrench_torch", "field_from_object_state", "dual_residual",
            "project_pyramid_torch", "project_pyramid_jac_torch", "local_frames"]
@@ -306,22 +307,6 @@ def allocate_differentiable(pos, normal, mask, wrench, mu: float = MU, fmax: flo
 
 
 # ------------------------------------------------------------------ corrective wrench (eqs. 2-4)
-def _qmul(a, b):
-    """Hamilton product, w x y z."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
-
-
-def _qconj(q):
-    return torch.cat([q[..., :1], -q[..., 1:]], -1)
-
-
-def _rotate_inv(q, v):
-    """R(q)^T v for a unit quaternion (w x y z)."""
-    qv = torch.cat([torch.zeros_like(v[..., :1]), v], -1)
-    return _qmul(_qmul(_qconj(q), qv), q)[..., 1:]
 
 
 def _rotvec(q):
@@ -341,8 +326,8 @@ def corrective_wrench_torch(pos, quat, linvel, angvel, tpos, tquat, tlinvel, tan
     """(raw, cmd) (B, 6) as `kernels/wrench.py: corrective_wrench` (quaternions w x y z, world-frame
     state and target in, object-frame wrench out, cmd clipped per component), differentiable."""
     F = kp * (tpos - pos) + kd * (tlinvel - linvel)
-    tau = kr * _rotvec(_qmul(tquat, _qconj(quat))) + kw * (tangvel - angvel)
-    raw = torch.cat([_rotate_inv(quat, F), _rotate_inv(quat, tau)], -1)
+    tau = kr * _rotvec(quat_mul(tquat, quat_conj(quat))) + kw * (tangvel - angvel)
+    raw = torch.cat([quat_apply_inv(quat, F), quat_apply_inv(quat, tau)], -1)
     sc = torch.tensor([force_scale] * 3 + [torque_scale] * 3, dtype=raw.dtype, device=raw.device)
     cmd = (raw / sc).clamp(-limit, limit) * sc
     return raw, cmd
