@@ -54,41 +54,17 @@ def _solver_stats(ff) -> dict:
 
 def _time(ff, repeats: int, graph: bool, sequence=None) -> dict:
     """ms per field step: graph replay on CUDA (eager elsewhere); per-stage ms (eager, timed).
-    `sequence` = (scene, clip, ref): each repeat first moves every world one clip step on (untimed)."""
-    import warp as wp
+    `sequence` = (scene, clip, ref): each repeat first moves every world one clip step on (untimed),
+    the sequence starting cold."""
+    from fold_warp.profiling import time_field
 
-    ff.compute()  # compile / warm up
-    ff.reset_timings()
-    for _ in range(max(1, repeats // 2)):
-        ff.compute(timed=True)
-    stages = ff.stage_ms()
-    g = ff.capture() if graph else None
-    if sequence is not None:
-        ff.reset_worlds()
-        _set_state(ff, *sequence, 0)
-        ff.compute()  # the first step of the sequence: cold
-    wp.synchronize_device(ff.device)
-    total = 0.0
-    t_all = time.perf_counter()
-    for r in range(repeats):
-        if sequence is not None:
-            _set_state(ff, *sequence, r + 1)
-            wp.synchronize_device(ff.device)
-        t0 = time.perf_counter()
-        if g is not None:
-            wp.capture_launch(g)
-        else:
-            ff.compute()
-        if sequence is not None:
-            wp.synchronize_device(ff.device)
-            total += time.perf_counter() - t0
-    wp.synchronize_device(ff.device)
-    if sequence is None:
-        total = time.perf_counter() - t_all
-    out = ff.outputs()
-    active = out["mask"].sum(1)
-    res = {"ms": 1000.0 * total / repeats, "graph": g is not None, "stages_ms": stages,
-           "active_anchors": {"mean": float(active.mean()), "min": int(active.min()), "max": int(active.max())}}
+    def advance(r):
+        if r < 0:
+            ff.reset_worlds()
+        _set_state(ff, *sequence, r + 1)
+
+    t = time_field(ff, repeats, graph, before_each=advance if sequence is not None else None)
+    res = {"ms": t["total_ms"], "graph": t["graph"], "stages_ms": t["stages_ms"], "active_anchors": t["active_anchors"]}
     if ff.config.solver == "warp":
         res.update(_solver_stats(ff))
     return res

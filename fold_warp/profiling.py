@@ -61,8 +61,10 @@ def make_field(scene, clip, ref, nworld: int, device: str, config=None, seed: in
     return ff
 
 
-def time_field(ff, repeats: int = 10, graph: bool = True) -> dict:
-    """Whole-pipeline ms per control step (graph replay on CUDA when `graph`), and per-stage ms."""
+def time_field(ff, repeats: int = 10, graph: bool = True, before_each=None) -> dict:
+    """Whole-pipeline ms per control step (graph replay on CUDA when `graph`), and per-stage ms.
+    `before_each(r)`: called untimed before repeat r (and with r = -1 before one untimed first step
+    after the capture), e.g. to move every world one clip step on; then each repeat is timed alone."""
     import warp as wp
 
     ff.compute()  # compile / warm up
@@ -71,18 +73,28 @@ def time_field(ff, repeats: int = 10, graph: bool = True) -> dict:
         ff.compute(timed=True)
     stages = ff.stage_ms()
     g = ff.capture() if graph else None
+    step = (lambda: wp.capture_launch(g)) if g is not None else ff.compute  # noqa: E731
+    if before_each is not None:
+        before_each(-1)
+        ff.compute()
     wp.synchronize_device(ff.device)
-    t0 = time.perf_counter()
-    for _ in range(repeats):
-        if g is not None:
-            wp.capture_launch(g)
+    t_all, total = time.perf_counter(), 0.0
+    for r in range(repeats):
+        if before_each is not None:
+            before_each(r)
+            wp.synchronize_device(ff.device)
+            t0 = time.perf_counter()
+            step()
+            wp.synchronize_device(ff.device)
+            total += time.perf_counter() - t0
         else:
-            ff.compute()
+            step()
     wp.synchronize_device(ff.device)
-    total = 1000.0 * (time.perf_counter() - t0) / repeats
+    if before_each is None:
+        total = time.perf_counter() - t_all
     out = ff.outputs()
     active = out["mask"].sum(1)
-    return {"total_ms": total, "graph": g is not None, "stages_ms": stages,
+    return {"total_ms": 1000.0 * total / repeats, "graph": g is not None, "stages_ms": stages,
             "active_anchors": {"mean": float(active.mean()), "min": int(active.min()), "max": int(active.max())},
             "status_counts": {int(k): int(v) for k, v in zip(*np.unique(out["status"], return_counts=True))}}
 
