@@ -53,9 +53,7 @@ def make_field(scene, clip, ref, nworld: int, device: str, config=None, seed: in
     from fold_warp.sim.batch import BatchSim
 
     steps, q = field_states(scene, clip, ref, nworld, seed)
-    sim = BatchSim(scene.model, nworld, device, use_graph=False)
-    sim.reset(qpos=q)
-    sim.kinematics()
+    sim = BatchSim.posed(scene, q, device)
     ff = ForceField(scene, sim, clip, config or FieldConfig())
     ff._set_step(steps)
     return ff

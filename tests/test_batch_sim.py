@@ -113,3 +113,25 @@ def test_scripted_ctrl_never_nan_for_actuators_without_a_control_range(allegro_b
     j = sc.model.actuator_trnid[h.finger_act[0], 0]
     lo, hi = sc.model.jnt_range[j]
     assert lo <= c[h.finger_act[0]] <= hi and c[h.finger_act[0]] != sc.home_ctrl[h.finger_act[0]]
+
+
+def test_posed_batch_is_built_at_the_home_pose_then_moved():
+    """The encoder's dataset (`contact_region`) and `profile field` built their kinematics batch at the
+    model's qpos0, where the inspire's hands sit inside the object and the table: 67 contacts, past
+    the default buffers, so `train encoder --hand inspire` failed (found warming the GPU kernel cache)."""
+    import mujoco
+
+    from fold_warp.profiling import field_setup
+
+    scene, clip, ref = field_setup("inspire", "box-30-230-s01-use_01", 64)
+    m = scene.model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    assert d.ncon > 64  # the trap: qpos0 overflows the default nconmax
+    q = ref.qpos[[0, 50, 120]]
+    sim = BatchSim.posed(scene, q, "cpu")
+    np.testing.assert_allclose(sim.numpy("qpos"), q.astype(np.float32), atol=1e-6)
+    for w in range(3):
+        d.qpos[:] = q[w]
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(sim.numpy("xpos")[w], d.xpos, atol=1e-4)

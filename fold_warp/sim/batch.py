@@ -195,8 +195,8 @@ _GRAPH_FIELDS = ("qpos", "qvel", "qacc", "ctrl", "act", "xfrc_applied", "qfrc_ap
 class BatchSim:
     """`nworld` worlds of one MjModel on `device`, stepped together.
 
-    `substeps` physics steps make one control step (``step``). The scene's home pose (or
-    `home_qpos`) is the initial and reset state.
+    `substeps` physics steps make one control step (``step``). `home_qpos` (else the model's qpos0)
+    is the initial and reset state.
     """
 
     def __init__(self, model, nworld: int, device: str | None = None, *, nconmax: int = 64,
@@ -308,6 +308,17 @@ class BatchSim:
         """Load the reset state of the worlds in `mask` (device bool array), on the simulator's device."""
         with self._wp.ScopedDevice(self.device):
             self._restore(mask)
+
+    @classmethod
+    def posed(cls, scene, qpos, device: str | None = None) -> "BatchSim":
+        """A kinematics-only batch, one world per row of `qpos` ((nworld, nq)), positions computed, no
+        CUDA graph. Built at the scene's home pose, then moved: the model's qpos0 puts the hands inside
+        the object and the table, past the contact buffers (the inspire's 67 contacts)."""
+        q = np.asarray(qpos)
+        sim = cls(scene.model, len(q), device, home_qpos=scene.home_qpos, use_graph=False)
+        sim.reset(qpos=q)
+        sim.kinematics()
+        return sim
 
     def kinematics(self) -> None:
         """Recompute positions/orientations (bodies, sites, geoms) from qpos, on the simulator's device."""
