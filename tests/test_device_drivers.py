@@ -1,11 +1,16 @@
-"""benchmarks/device/torch_smoke.py, the one device driver that needs no Warp or MuJoCo wheels: on the
-CPU at a small batch it must give the same draws after the RNG round trip and a finite PPO update."""
+"""The device drivers that run here: benchmarks/device/torch_smoke.py (the one that needs no Warp or
+MuJoCo wheels: on the CPU at a small batch it must give the same draws after the RNG round trip and a
+finite PPO update) and the kernel-cache warmer (benchmarks/device/aot/sitecustomize.py)."""
 
 import importlib.util
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
-SMOKE = Path(__file__).resolve().parents[1] / "benchmarks" / "device" / "torch_smoke.py"
+DEVICE = Path(__file__).resolve().parents[1] / "benchmarks" / "device"
+SMOKE = DEVICE / "torch_smoke.py"
 
 
 def test_torch_smoke_on_the_cpu(tmp_path):
@@ -19,3 +24,40 @@ def test_torch_smoke_on_the_cpu(tmp_path):
     assert res["rng"]["same_draws_after_resume"] is True
     u = res["ppo_update"]
     assert u["samples"] == 32 * 16 and u["minibatch"] == 32 * 16 and u["finite"] and u["update_ms"]["median"] > 0
+
+
+def test_kernel_cache_warmer_builds_cuda_binaries_of_the_modules_a_cpu_run_loaded(tmp_path):
+    """A CPU run with the warmer on the path leaves, in Warp's cache, an sm_90 binary for the default
+    block size of every module it loaded and for each block size it launched tiled kernels with, named
+    by the module hash a CUDA device looks up."""
+    code = """
+import warp as wp
+wp.config.quiet = True
+@wp.kernel
+def double(a: wp.array(dtype=float)):
+    i = wp.tid()
+    a[i] = a[i] * 2.0
+@wp.kernel
+def tile_sum(a: wp.array2d(dtype=float), out: wp.array(dtype=float)):
+    i = wp.tid()
+    t = wp.tile_load(a[i], shape=8)
+    wp.tile_store(out, wp.tile_sum(t), offset=i)
+a = wp.ones(4, dtype=float, device="cpu")
+wp.launch(double, 4, inputs=[a], device="cpu")
+wp.launch_tiled(tile_sum, dim=[2], inputs=[wp.ones((2, 8), dtype=float, device="cpu"), wp.zeros(2, dtype=float, device="cpu")],
+                block_dim=64, device="cpu")
+m = wp.get_module(double.__module__)
+print(m.get_module_identifier(block_dim=256), m.get_module_identifier(block_dim=64))
+"""
+    env = dict(os.environ, WARP_CACHE_PATH=str(tmp_path), FOLD_AOT_ARCH="90",
+               PYTHONPATH=os.pathsep.join([str(DEVICE / "aot"), os.environ.get("PYTHONPATH", "")]))
+    (tmp_path / "run_kernels.py").write_text(code)  # Warp reads a kernel's source from its file
+    res = subprocess.run([sys.executable, str(tmp_path / "run_kernels.py")], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    ids = res.stdout.strip().splitlines()[-1].split()  # after any banner Warp prints
+    assert "[aot] sm90: 2 new of 2 module variants" in res.stderr, res.stderr[-2000:]
+    for ident in ids:
+        hits = list(tmp_path.glob(f"*/{ident}/{ident}.sm90.cubin"))
+        assert len(hits) == 1 and hits[0].stat().st_size > 0, (ident, sorted(p.name for p in tmp_path.glob("*/*")))
+        assert hits[0].with_name(f"{ident}.meta").exists()
