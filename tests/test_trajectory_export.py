@@ -179,7 +179,7 @@ def test_round_trip_replays_the_evaluation_rollout(run, tmp_path):
     print("round trip:", json.dumps(rt))
     assert rt["ctrl_max_abs_err"] < 1e-9
     bs = rt["batchsim"]  # the evaluation's simulator, ctrl = the exported targets: the same rollout
-    assert bs["ctrl_max_abs_err"] == 0.0
+    assert bs["ctrl_max_abs_err"] <= 1e-15  # one float64 rounding of the base-frame round trip (seen: 1.7e-18)
     assert bs["hand_body_pos_max_err_m"] < 1e-6 and bs["object_pos_max_err_m"] < 1e-6
     assert bs["object_rot_max_err_deg"] < 1e-3
     fe = rt["foldenv_actions"]  # through float32 actions: one-ulp targets, the hands still the same
