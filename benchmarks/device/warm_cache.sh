@@ -15,7 +15,6 @@ demos=$(mktemp -d); python -m fold_warp.cli demo synth --out "$demos" > /dev/nul
 # the GPU tests with their device swapped for the CPU (their assertions on CUDA itself fail: only the
 # kernels they load matter here)
 sed 's/"cuda"/"cpu"/g' tests/test_gpu.py > tests/test_zz_aot_gpu_on_cpu.py
-python -m pytest -m gpu tests/test_zz_aot_gpu_on_cpu.py -q -p no:cacheprovider -x --co -q > /dev/null 2>&1
 python -m pytest -m gpu tests/test_zz_aot_gpu_on_cpu.py -q -p no:cacheprovider 2>&1 | tail -3; rm -f tests/test_zz_aot_gpu_on_cpu.py; lap tests
 python benchmarks/bench_sim.py --hand allegro --object box --nworld 2 --steps 2 --c-steps 2 --device cpu --out /tmp/aot_sim.json 2>&1 | tail -1; lap sim
 python benchmarks/bench_field.py --nworld 2 --anchors 256 --device cpu --repeats 1 --proxsuite-repeats 1 --out /tmp/aot_field.json 2>&1 | tail -1; lap field
@@ -37,4 +36,4 @@ rm -rf /tmp/aot_runs; python -m fold_warp.cli sweep --grid /tmp/aot_grid.yaml --
 rm -rf .wcache_sm90 && mkdir .wcache_sm90
 # only the CUDA binaries and their metadata, under Warp's version folder (<cache>/<warp version>/<module>/)
 (cd .wcache && for d in */*/; do ls "$d" | grep -q '\.sm90\.cubin$' || continue; mkdir -p "../.wcache_sm90/$d"; cp "$d"*.sm90.cubin "$d"*.meta "../.wcache_sm90/$d"; done)
-echo "$(ls .wcache_sm90 | wc -l) modules, $(du -sh .wcache_sm90 | cut -f1) in .wcache_sm90"; lap done
+echo "$(ls -d .wcache_sm90/*/*/ | wc -l) module variants, $(du -sh .wcache_sm90 | cut -f1) in .wcache_sm90"; lap done

@@ -54,7 +54,7 @@ def contact_region(scene, clip, ref, threshold: float | None = None):
 
     N = clip.n_steps
     threshold = FieldConfig().contact_threshold if threshold is None else float(threshold)
-    sim = BatchSim.posed(scene, ref.qpos[:N], "cpu")  # every launch below runs on the CPU arrays' device
+    sim = BatchSim.posed(scene, ref.qpos, "cpu")  # every launch below runs on the CPU arrays' device
     import warp as wp
 
     with wp.ScopedDevice(sim.device):

@@ -14,17 +14,18 @@ try:
 except Exception:  # noqa: BLE001 - no warp: nothing to warm
     wp = None
 
-if wp is not None and os.environ.get("FOLD_AOT_ARCH", "90") != "0":
-    _arch = int(os.environ.get("FOLD_AOT_ARCH", "90"))
+_arch = int(os.environ.get("FOLD_AOT_ARCH", "90"))
+if wp is not None and _arch:
     _tiled: dict = {}
     _orig = wp.launch_tiled
 
-    def _launch_tiled(kernel, *args, block_dim=256, **kw):
-        try:
-            _tiled.setdefault(kernel.module.name, set()).add(int(block_dim))
-        except Exception:  # noqa: BLE001
-            pass
-        return _orig(kernel, *args, block_dim=block_dim, **kw)
+    def _launch_tiled(kernel, *args, **kw):
+        """Record the block size this tiled launch gets on CUDA (None or <= 0: Warp's 256), then launch
+        exactly as asked."""
+        bd = kw.get("block_dim")
+        if isinstance(bd, int) or bd is None:
+            _tiled.setdefault(kernel.module.name, set()).add(bd if bd and bd > 0 else 256)
+        return _orig(kernel, *args, **kw)
 
     wp.launch_tiled = _launch_tiled
 
