@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from fold_warp.sim import rewards as R
-from fold_warp.sim.voc import VOCConfig, VOCCurriculum, forced_zero_epoch, voc_wrench
+from fold_warp.sim.voc import VOCConfig, VOCCurriculum, forced_zero_epoch, voc_generalized
 
 RNG = np.random.default_rng(3)
 
@@ -94,16 +94,20 @@ def test_motion_and_high_force_terms():
 
 
 def test_voc_zero_gains_give_exactly_zero():
+    """Zero gains with the feed-forward scaled to zero (the assistance level kp / kp0) give exactly
+    zero force at any state; large gains stay within the force range."""
     W = 6
     z = lambda *s: torch.tensor(RNG.normal(size=s), dtype=torch.float32)  # noqa: E731
     q, tq = _quat(W), _quat(W)
-    f, tau, h = voc_wrench(z(W, 3), z(W, 3), q, z(W, 3), z(W), z(W), z(W, 3), z(W, 3), tq, z(W, 3), z(W), z(W),
-                           torch.zeros(W), torch.zeros(W), torch.full((W,), 50.0), 0.5, 1e-3, 1e-4,
-                           weight=torch.zeros(W, 3))
-    assert (f == 0).all() and (tau == 0).all() and (h == 0).all()
-    f, tau, h = voc_wrench(z(W, 3), z(W, 3), q, z(W, 3), z(W), z(W), z(W, 3) * 10, z(W, 3), tq, z(W, 3), z(W), z(W),
-                           torch.full((W,), 1e4), torch.full((W,), 10.0), torch.full((W,), 50.0), 0.5, 1e-3, 1e-4)
-    assert f.abs().max() <= 50.0 and tau.abs().max() <= 50.0 and (f.abs() > 0).any()
+    A = z(W, 7, 7)
+    M = A @ A.transpose(1, 2) + 0.1 * torch.eye(7)
+    args = (z(W, 3), q, z(W, 3), z(W, 3), z(W), z(W), z(W, 3), tq, z(W, 3), z(W, 3), z(W), z(W))
+    f = voc_generalized(*args, torch.zeros(W), torch.zeros(W), torch.full((W,), 50.0), M, 1 / 60, z(W, 7) * 0.0,
+                        z(W, 7) * 0.0, 2)
+    assert (f == 0).all()
+    f = voc_generalized(*args, torch.full((W,), 1e4), torch.full((W,), 10.0), torch.full((W,), 50.0), M, 1 / 60,
+                        None, z(W, 7), 2)
+    assert f.abs().max() <= 50.0 and (f.abs() > 0).any()
 
 
 def _stream(cur, epoch, good=True, length=None):

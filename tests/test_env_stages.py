@@ -160,21 +160,22 @@ def test_prescribe_object_blends_the_reference_between_steps():
     assert (q[:, [0, 1, 10]] == 0).all() and (v[:, [0, 8]] == 0).all()
 
 
-def test_feed_forward_weight_damping_and_inertial_force_scaled_by_the_level():
+def test_feed_forward_weight_damping_and_velocity_forces_scaled_by_the_level():
     W, T = 3, 4
     g = f32(RNG.normal(size=(W, 7)))
-    tb = SimpleNamespace(obj_mass_table=SimpleNamespace(gravity=lambda quat, alpha, grav: g.clone() * grav / 9.81),
-                         hinge_damping=0.3, r_alpha_vel=f32(RNG.normal(size=T)), r_gacc=f32(RNG.normal(size=(T, 7))))
-    M = f32(RNG.normal(size=(W, 7, 7)))
+    vf = f32(RNG.normal(size=(W, 7)))
+    tb = SimpleNamespace(obj_mass_table=SimpleNamespace(gravity=lambda quat, alpha, grav: g.clone() * grav / 9.81,
+                                                        velocity_forces=lambda quat, alpha, w: vf * w[:, :1]),
+                         hinge_damping=0.3, r_alpha_vel=f32(RNG.normal(size=T)))
     tn, level = torch.tensor([1, 3, 0]), f32([1.0, 0.5, 0.0])
-    got = feed_forward(tb, None, None, tn, level, 9.81, M).numpy()
-    want = g.numpy().copy()
+    w = f32(RNG.normal(size=(W, 3)))
+    got = feed_forward(tb, None, None, tn, level, 9.81, w).numpy()
+    want = g.numpy() + vf.numpy() * w.numpy()[:, :1]
     want[:, 6] += 0.3 * tb.r_alpha_vel.numpy()[tn.numpy()]
-    want += np.einsum("wij,wj->wi", M.numpy(), tb.r_gacc.numpy()[tn.numpy()])
     np.testing.assert_allclose(got, want * level.numpy()[:, None], rtol=1e-5, atol=1e-5)
     assert (got[2] == 0).all()  # zero assistance: exactly zero
-    no_m = feed_forward(tb, None, None, tn, level, 9.81).numpy()
-    np.testing.assert_allclose(no_m[:, :6], g.numpy()[:, :6] * level.numpy()[:, None], atol=1e-6)
+    no_w = feed_forward(tb, None, None, tn, level, 9.81).numpy()
+    np.testing.assert_allclose(no_w[:, :6], g.numpy()[:, :6] * level.numpy()[:, None], atol=1e-6)
 
 
 def test_draw_gains_span_the_curriculum_bounds():
@@ -191,29 +192,46 @@ def test_voc_with_zero_gains_applies_nothing(make_env):
     assert (env.views["qfrc_applied"][:, env.voc_dofs] == 0).all()
 
 
-def test_voc_arrives_with_the_velocity_of_the_step_it_travels(make_env):
-    """The clip's velocities are forward differences (step t's moves the object from t to t+1), so an
-    object at step tn's pose moving with step tn - 1's velocity is on the reference: the VOC's PD then
-    adds nothing to the feed-forward (taken at tn - 1). It used step tn's velocity and ran the object a
-    step ahead where the motion changes at once (the real ketchup's cap: 19.7 deg; now 4.1)."""
+@pytest.mark.parametrize("substeps", [1, 2, 6])
+def test_voc_on_the_reference_gives_the_reference_acceleration(make_env, substeps):
+    """The clip's velocities are forward differences (step t's moves the object from t to t+1): an
+    object at step t's pose moving with step t - 1's velocity, steered towards t + 1, is on the
+    reference. The VOC then gives the object's own forces (feed_forward) plus M times the reference's
+    acceleration over the step, exactly for one substep; over n semi-implicit substeps a little
+    more, M (M + c I)^-1 (M + c1 I) acc with c = (kp s dt + kv) dt, c1 = (kp dt + kv) dt,
+    s = (n + 1) / 2n: the pose the integrator's earlier velocity update leaves short. It used step
+    t + 1's velocity (the object ran a step ahead where the motion changes at once: the real
+    ketchup's cap, 19.7 deg off), then took the pose error from where the object is rather than
+    where it coasts to (a step ahead at any constant speed: the ketchup's 10.9 deg, now 1.6)."""
     from fold_warp.env.assistance import voc_force
     from fold_warp.env.state import ObjectState
     from fold_warp.sim import rewards as R
+    from fold_warp.sim.voc import semi_implicit_share
 
     env = make_env(mode="baseline", field=False, nworld=3)
+    env.voc_substeps = substeps
     change = (env.r_linvel[1:] - env.r_linvel[:-1]).norm(dim=-1) + (env.r_alpha_vel[1:] - env.r_alpha_vel[:-1]).abs()
-    tn = torch.cat([torch.topk(change, 2).indices + 1, torch.tensor([0])])  # where the velocity changes most
-    tv = torch.clamp(tn - 1, min=0)
-    assert change[tn[:2] - 1].min() > 1e-3  # the two velocities differ: the test can tell them apart
-    quat = env.r_quat[tn]
-    obj = ObjectState(env.r_pos[tn].clone(), quat.clone(), env.r_linvel[tv].clone(),
-                      R.quat_apply_inv(quat, env.r_angvel[tv]), env.r_alpha[tn].clone(), env.r_alpha_vel[tv].clone())
+    t = torch.cat([torch.topk(change[1:], 2).indices + 2, torch.tensor([1])])  # where the velocity changes most
+    tn, tv, tp = t + 1, t, t - 1
+    assert change[t[:2] - 1].min() > 1e-3  # the two velocities differ: the test can tell them apart
+    quat = env.r_quat[t]
+    obj = ObjectState(env.r_pos[t].clone(), quat.clone(), env.r_linvel[tp].clone(),
+                      R.quat_apply_inv(quat, env.r_angvel[tp]), env.r_alpha[t].clone(), env.r_alpha_vel[tp].clone())
     kp, kv = torch.full((3,), 80.0), torch.full((3,), 5.0)
     g = float(-env.scene.model.opt.gravity[2])
-    got = voc_force(env, obj, tn, kp, kv, torch.full((3,), 50.0), 80.0, g)
-    M = env.obj_mass_table.mass_matrix(quat, obj.alpha)
-    want = feed_forward(env, quat, obj.alpha, tv, kp / 80.0, g, M, obj.angvel_b).clamp(-50.0, 50.0)
-    torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)
+    got = voc_force(env, obj, tn, kp, kv, torch.full((3,), 1e4), 80.0, g).double()
+    M = env.obj_mass_table.mass_matrix(quat, obj.alpha).double()
+    ff = feed_forward(env, quat, obj.alpha, tv, kp / 80.0, g, obj.angvel_b).double()
+    dt = env.voc_dt
+    acc = env.r_gacc[tv].double()  # (v[t] - v[t-1]) / dt (reference_gacc)
+    eye = torch.eye(7, dtype=torch.float64)
+    c = (80.0 * semi_implicit_share(substeps) * dt + 5.0) * dt
+    c1 = (80.0 * dt + 5.0) * dt
+    want = (M @ torch.linalg.solve(M + c * eye, ((M + c1 * eye) @ acc.unsqueeze(-1)))).squeeze(-1) + ff
+    torch.testing.assert_close(got, want, rtol=2e-3, atol=2e-3 * float(want.abs().max()))
+    if substeps == 1:
+        torch.testing.assert_close(got, (M @ acc.unsqueeze(-1)).squeeze(-1) + ff, rtol=2e-3,
+                                   atol=2e-3 * float(want.abs().max()))
 
 
 # ------------------------------------------------------------------ state

@@ -396,6 +396,31 @@ def test_report_has_one_replay_row_per_cell_and_hand_tracking_for_the_imitator(r
     assert err.startswith("error: report --out") and "\n" not in err
 
 
+def test_replays_of_one_imitator_differing_in_the_last_digits_agree():
+    """On a GPU two rollouts of one imitator differ in the last digits (the contact sums' order): the
+    report's note that two runs' replays differ fired on the first H200 sweep for 1e-7. It now
+    fires beyond REPLAY_RTOL, names the metric and the size, and labels the residual's imitator as
+    the one inside its policy file."""
+    from fold_warp.eval.report import REPLAY_RTOL, _imitator, collect_cells
+
+    agg = {"sr": 0.55, "pos_cm": 12.7347, "rot_deg": 12.2788, "joint_deg": 34.78, "contact_mean": 0.81}
+
+    def ev(method, a, source):
+        return {"method": method, "hand": "allegro", "task": "box", "aggregate": {**agg, "sr": 0.5},
+                "replay": {"method": "replay", "available": True, "imitator": f"/r/{method}/x.pt", "source": source,
+                           "aggregate": a}}
+
+    res = ev("residual", agg, "the frozen imitator inside the residual policy")
+    close = {**agg, "pos_cm": agg["pos_cm"] * (1 + 0.5 * REPLAY_RTOL)}
+    *_, notes, _ = collect_cells([("R", res), ("B", ev("baseline", close, "the sibling imitator run"))])
+    assert notes == []
+    far = {**agg, "rot_deg": agg["rot_deg"] + 0.5}
+    *_, notes, _ = collect_cells([("R", res), ("B", ev("baseline", far, "the sibling imitator run"))])
+    assert len(notes) == 1 and "rot_deg, by 0.5" in notes[0] and "(imitator /r/baseline/x.pt)" in notes[0]
+    assert "(the imitator inside /r/residual/x.pt)" in notes[0]
+    assert _imitator({"imitator": None}) == ""
+
+
 # ---------------------------------------------------------------- the CHORD rows
 @pytest.fixture(scope="module")
 def chord_evaluated(runs):

@@ -85,7 +85,8 @@ def test_env_on_cuda_runs_and_matches_cpu_rewards(tmp_path):
 
 # ---------------------------------------------------------------- training on CUDA (issue 12)
 _TINY = {"ppo.num_envs": 64, "ppo.minibatch": 256, "ppo.mini_epochs": 1, "ppo.hidden": [64, 64],
-         "checkpoint_every": 1, "bc_warmstart_steps": 20, "encoder.samples_per_step": 1}
+         "checkpoint_every": 1, "bc_warmstart_steps": 20, "encoder.samples_per_step": 1,
+         "forced_zero_epoch": 1, "selection_window": 4, "ppo.horizon": 64}  # best.pt selected within two epochs
 
 
 @pytest.fixture(scope="module")
@@ -122,8 +123,8 @@ def test_resume_on_cuda(cuda_runs):
     train("imitator", a, progress=False)
     b = TrainConfig(run_dir=str(base / "imit_b"), epochs=2, **kw)
     train("imitator", b, progress=False)
-    b.epochs = 3
-    s = train("imitator", b, resume=True, progress=False)
+    b.epochs = 3  # a larger budget on resume: allowed with override_config (checkpoint.RESUME_SAFE_KEYS)
+    s = train("imitator", b, resume=True, progress=False, override_config=True)
     assert s["epochs"] == 3
     pa = torch.load(base / "imit_a" / "checkpoints" / "policy.pt", weights_only=False)["policy"]
     pb = torch.load(base / "imit_b" / "checkpoints" / "policy.pt", weights_only=False)["policy"]

@@ -143,3 +143,91 @@ def test_parked_home_clears_the_object_sweep(synth_root):
             assert low == pytest.approx(top + PARK_CLEARANCE, abs=1e-9)
         else:  # already clear at the home pose
             assert low >= top + PARK_CLEARANCE
+
+
+@pytest.mark.parametrize("substeps", [2, 6])
+def test_voc_keeps_a_fast_object_on_the_reference(substeps):
+    """A 7-DoF object (random coupled mass matrix, no other forces) under the VOC alone, integrated as
+    MuJoCo does (semi-implicit Euler: velocity, then pose; the body-frame angular velocity turns the
+    quaternion) over `substeps` physics steps per control step, follows a reference that turns at
+    11 rad/s (the real ketchup bottle's fastest), translates at 0.5 m/s with a sudden turn and opens
+    the hinge at 3 rad/s. The PD used to take its pose error from where the object is, not where it
+    coasts to, and ran the object up to one control step ahead at any constant speed (11 deg a step
+    here at 60 Hz, the real ketchup's 10.9 deg). Now the error is at most what the integrator leaves
+    where the speed changes at once, and the PD closes it."""
+    from scipy.spatial.transform import Rotation
+
+    from fold_warp.env.tables import reference_gacc
+    from fold_warp.sim.voc import semi_implicit_share, voc_generalized
+
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(7, 7))
+    M = A @ A.T * 0.02 + np.diag([0.3, 0.3, 0.3, 2e-3, 3e-3, 1e-3, 1e-3])  # kg, kg m^2
+    h, T = 1.0 / 120.0, 90
+    dt = h * substeps
+    t = np.maximum(np.arange(T) - 5, 0) * dt  # at rest for five steps, then moving at once
+    pos = np.stack([0.5 * t, np.where(t < 0.5, 0.0, 0.8 * (t - 0.5)), 0.9 + 0.0 * t], 1)
+    rot = Rotation.from_rotvec(np.outer(np.minimum(t, 0.6) * 11.0, [0.0, 0.6, 0.8]))  # stops at once at 0.6 s
+    quat = rot.as_quat()[:, [3, 0, 1, 2]]
+    alpha = 0.2 + 3.0 * np.minimum(t, 0.4)
+    f64 = lambda x: torch.tensor(np.asarray(x), dtype=torch.float64)  # noqa: E731
+    linvel, alpha_vel = np.zeros((T, 3)), np.zeros(T)
+    angvel = np.zeros((T, 3))
+    linvel[:-1], alpha_vel[:-1] = np.diff(pos, axis=0) / dt, np.diff(alpha) / dt  # forward differences
+    angvel[:-1] = (rot[1:] * rot[:-1].inv()).as_rotvec() / dt  # world frame
+    gacc = reference_gacc(f64(quat), f64(linvel), f64(angvel), f64(alpha_vel), dt).numpy()
+    x, q, a_ = pos[0].copy(), Rotation.from_quat(rot[0].as_quat()), alpha[0]
+    v = np.zeros(7)  # linear (world), angular (body), hinge: starts at rest, as the clip does
+    err = []
+    kp, kv, fr = f64([80.0]), f64([5.0]), f64([1e6])
+    for k in range(T - 1):
+        tn, tv = k + 1, k
+        qw = q.as_quat()[[3, 0, 1, 2]]
+        f = voc_generalized(f64(x[None]), f64(qw[None]), f64(v[None, :3]), f64(q.apply(v[3:6])[None]), f64([a_]),
+                            f64([v[6]]), f64(pos[tn][None]), f64(quat[tn][None]), f64(linvel[tv][None]),
+                            f64(angvel[tv][None]), f64([alpha[tn]]), f64([alpha_vel[tv]]), kp, kv, fr,
+                            f64(M[None]), dt, None, f64(gacc[tv][None]), substeps)[0].numpy()
+        acc = np.linalg.solve(M, f)
+        for _ in range(substeps):
+            v = v + h * acc
+            x = x + h * v[:3]
+            q = q * Rotation.from_rotvec(h * v[3:6])  # body frame
+            a_ = a_ + h * v[6]
+        err.append((np.linalg.norm(x - pos[tn]), np.degrees((rot[tn] * q.inv()).magnitude()),
+                    np.degrees(abs(a_ - alpha[tn]))))
+    err = np.array(err)
+    # where the reference's speed changes at once, semi-implicit Euler under the step's constant force
+    # lands (1 - s) dt dv short of the pose, s = semi_implicit_share (the PD then closes it)
+    short = (1 - semi_implicit_share(substeps)) * dt
+    dv = [np.abs(np.diff(linvel[:-1], axis=0)).sum(1).max(), np.degrees(np.linalg.norm(np.diff(angvel[:-1], axis=0), axis=1).max()),
+          np.degrees(np.abs(np.diff(alpha_vel[:-1])).max())]
+    bound = short * np.array(dv)
+    assert (err.max(0) <= bound).all(), (err.max(0), bound)  # a step's lead at 11 rad/s: 11 deg (60 Hz)
+    assert (err[-1] < 0.05 * bound).all(), (err[-1], bound)  # and closed once the speed is constant
+
+
+_REAL = __import__("pathlib").Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "dexmachina" / "arctic"
+
+
+@pytest.mark.skipif(not (_REAL / "processed").is_dir(), reason="../shared/realdata is absent")
+@pytest.mark.parametrize("task", ["ketchup-30-130-s01-use_01", "notebook-30-330-s01-use_01"])
+def test_voc_alone_tracks_the_real_clips(task, tmp_path):
+    """The whole real clip, hands parked, default gains: within 1 cm / 5 deg / 5 deg at every step
+    (ketchup was 2.10 cm / 10.9 deg / 4.1 deg, notebook 1.74 / 6.9 / 7.5: the PD ran the object a
+    step ahead; now about 0.3-0.4 cm / 1.6 / 1.0)."""
+    from fold_warp.env import EnvConfig, FoldEnv
+    from fold_warp.retarget import cached_retarget
+    from fold_warp.sim.scene import load_task_scene
+
+    clip, scene = load_task_scene(task, _REAL, "dexmachina", "xhand")
+    ref = cached_retarget(scene, clip, tmp_path)
+    env = FoldEnv(scene, clip, ref, 1, "cpu", EnvConfig(mode="baseline", hands_away=True, field=False,
+                                                        early_termination=False, random_start=False),
+                  VOCCurriculum(clip.demo.T, VOCConfig()))
+    env.reset()
+    worst = np.zeros(3)
+    for _ in range(clip.n_steps - 2):
+        _, _, _, info = env.step(env.reference_action())
+        worst = np.maximum(worst, [info["pos_err"].max().item(), info["rot_err_deg"].max().item(),
+                                   info["joint_err_deg"].max().item()])
+    assert worst[0] < 0.01 and worst[1] < 5.0 and worst[2] < 5.0, (task, worst)

@@ -4,8 +4,8 @@
   t+1 before every physics substep (`prescribe_object`);
 - modes ``residual``/``baseline``: the object is dynamic and the VOC (DexMachina's virtual object
   controller) assists it: one stable PD on its seven DoF towards t+1 as generalized forces, with
-  the weight, the hinge damping, the reference motion's inertial force and the object's
-  velocity-product (centrifugal, gyroscopic) forces fed forward, all scaled
+  the reference motion's acceleration, and the weight, the hinge damping and the object's
+  velocity-product (centrifugal, gyroscopic) forces cancelled, all scaled
   with the per-world assistance level kp / kp0 (`voc_force`). Per-world gains are drawn between
   the curriculum's bounds (`draw_gains`).
 """
@@ -33,17 +33,16 @@ def prescribe_object(qpos, qvel, tables, t0, t1, u: float) -> None:
     v[:, tb.hinge_v] = tb.r_alpha_vel[t0]
 
 
-def feed_forward(tables, quat, alpha, tn, level, gravity: float, M=None, angvel_b=None):
-    """(W, 7) the generalized force holding the object's weight (at its centre of mass, the lid's
-    about the hinge) and the hinge damping at step `tn`'s speed, with `M` (W, 7, 7) also M times
-    the reference's acceleration into step `tn` (the force its motion needs), with `angvel_b` (W, 3)
-    also the velocity-product forces of the object turning (`ObjectMassTable.velocity_forces`: the
-    real objects' centre of mass lies away from their root's origin, and without them the real
-    ketchup lagged 1.4 cm); times `level` (W,), the current assistance kp / kp0."""
+def feed_forward(tables, quat, alpha, tn, level, gravity: float, angvel_b=None):
+    """(W, 7) the generalized force that cancels the object's own at step `tn`: its weight (at its
+    centre of mass, the lid's about the hinge), the hinge damping at that step's speed and, with
+    `angvel_b` (W, 3), the velocity-product forces of the object turning
+    (`ObjectMassTable.velocity_forces`: the real objects' centre of mass lies away from their root's
+    origin, and without them the real ketchup lagged 1.4 cm); times `level` (W,), the current
+    assistance kp / kp0. The reference motion's own acceleration goes through the VOC's PD
+    (`voc_generalized`'s `accel`)."""
     ff = tables.obj_mass_table.gravity(quat, alpha, gravity)
     ff[:, 6] += tables.hinge_damping * tables.r_alpha_vel[tn]
-    if M is not None:  # the inertial force of the reference motion
-        ff = ff + (M @ tables.r_gacc[tn].unsqueeze(-1)).squeeze(-1)
     if angvel_b is not None:
         ff = ff + tables.obj_mass_table.velocity_forces(quat, alpha, angvel_b)
     return ff * level[:, None]
@@ -52,24 +51,25 @@ def feed_forward(tables, quat, alpha, tn, level, gravity: float, M=None, angvel_
 def voc_force(tables, obj, tn, kp_gain, kv_gain, force_range, kp0: float, gravity: float):
     """(W, 7) the VOC's generalized forces on the object's dofs (tables.voc_dofs) for the object
     state `obj` (state.ObjectState) towards the reference at step `tn` (W,): its pose at `tn`, and the
-    velocity (and inertial force) of the step the object travels into `tn`. The clip's velocities
-    are forward differences (step t's is the one from t to t+1, what the prescribed object moves
-    with), so the velocity to arrive with is step tn - 1's: with step tn's the object ran a step ahead
+    velocity and acceleration of the step the object travels into `tn`. The clip's velocities are
+    forward differences (step t's is the one from t to t+1, what the prescribed object moves with),
+    so the velocity to arrive with is step tn - 1's: with step tn's the object ran a step ahead
     wherever the motion changes at once (the real ketchup's cap, 30 fps mocap shutting at 19 rad/s,
-    was 19.7 deg off; now 4.1)."""
+    was 19.7 deg off)."""
     from fold_warp.sim.voc import voc_generalized
 
     tb = tables
     tv = (tn - 1).clamp(min=0)
     av = R.quat_apply(obj.quat, obj.angvel_b)
+    level = kp_gain / kp0
     # one stable PD on the object's seven DoF with its coupled mass matrix (ObjectMassTable), as
-    # generalized forces; weight, hinge damping, the reference's inertial force and the velocity-product
-    # forces fed forward with the assistance level
+    # generalized forces, with the reference's acceleration; the object's own forces (weight, hinge
+    # damping, velocity products) cancelled; both with the assistance level
     M = tb.obj_mass_table.mass_matrix(obj.quat, obj.alpha)
-    ff = feed_forward(tb, obj.quat, obj.alpha, tv, kp_gain / kp0, gravity, M, obj.angvel_b)
+    ff = feed_forward(tb, obj.quat, obj.alpha, tv, level, gravity, obj.angvel_b)
     return voc_generalized(obj.pos, obj.quat, obj.linvel, av, obj.alpha, obj.alpha_vel, tb.r_pos[tn], tb.r_quat[tn],
                            tb.r_linvel[tv], tb.r_angvel[tv], tb.r_alpha[tn], tb.r_alpha_vel[tv], kp_gain, kv_gain,
-                           force_range, M, tb.voc_dt, ff)
+                           force_range, M, tb.voc_dt, ff, tb.r_gacc[tv] * level[:, None], tb.voc_substeps)
 
 
 def draw_gains(gains: dict, u):

@@ -73,6 +73,7 @@ class EnvTables:
     obj_mass_table: object  # sim.voc.ObjectMassTable over the hinge angle
     voc_dofs: object  # (7,) the object's dofs (free root + hinge)
     voc_dt: float  # the control step (the VOC wrench is held over it)
+    voc_substeps: int  # the physics steps it is held over (sim.voc.semi_implicit_share)
     hinge_damping: float
 
 
@@ -247,6 +248,7 @@ def build_tables(scene, clip, reference, tdev, substeps: int = 2, hands_away: bo
     out["obj_mass_table"] = ObjectMassTable(m, scene.obj_bodies["bottom"], out["hinge_q"],
                                             (float(arti.min()), float(arti.max())), device=tdev)
     out["voc_dt"] = float(m.opt.timestep) * substeps  # the wrench is held over the control step
+    out["voc_substeps"] = int(substeps)
     out["voc_dofs"] = torch.as_tensor(out["obj_mass_table"].dofs, device=tdev)
     out["r_gacc"] = reference_gacc(out["r_quat"], out["r_linvel"], out["r_angvel"], out["r_alpha_vel"], out["voc_dt"])
     out["hinge_damping"] = float(m.dof_damping[out["hinge_v"]])

@@ -59,7 +59,30 @@ def table_of(e: dict) -> str:
 
 
 def _imitator(replay: dict) -> str:
-    return f" (imitator {replay['imitator']})" if replay.get("imitator") else ""
+    if not replay.get("imitator"):
+        return ""
+    inside = str(replay.get("source", "")).startswith("the frozen imitator inside")
+    return f" ({'the imitator inside ' if inside else 'imitator '}{replay['imitator']})"
+
+
+REPLAY_RTOL = 1e-3  # replays of one imitator agree to this (relative, or absolute in the metric's unit): on a
+# GPU the contact sums' order (atomics) makes two rollouts differ in the last digits
+
+
+def replay_difference(a: dict, b: dict, keys) -> tuple[str, float] | None:
+    """The metric in which two replay aggregates differ the most beyond REPLAY_RTOL, and by how
+    much, or None when they agree."""
+    worst = None
+    for k in keys:
+        x, y = a.get(k), b.get(k)
+        if x is None or y is None:
+            if x is not y:
+                return k, float("nan")
+            continue
+        d = abs(float(x) - float(y))
+        if d > REPLAY_RTOL * max(1.0, abs(float(x)), abs(float(y))) and (worst is None or d > worst[1]):
+            worst = (k, d)
+    return worst
 
 
 def collect_cells(evals) -> tuple[list, list, list, dict]:
@@ -92,9 +115,10 @@ def collect_cells(evals) -> tuple[list, list, list, dict]:
         key = (name, e["hand"], e["task"])
         if key in replays:
             prun, prev = replays[key]
-            if any(prev["aggregate"].get(k) != r["aggregate"].get(k) for k in keys):
+            diff = replay_difference(prev["aggregate"], r["aggregate"], keys)
+            if diff is not None:
                 notes.append(f"{e['hand']}/{e['task']}: the {name} of {run}{_imitator(r)} differs from that of "
-                             f"{prun}{_imitator(prev)}; the tables show the latter")
+                             f"{prun}{_imitator(prev)} (most in {diff[0]}, by {diff[1]:.4g}); the tables show the latter")
             continue
         replays[key] = (run, r)
         ra = r["aggregate"]

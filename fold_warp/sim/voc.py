@@ -2,8 +2,9 @@
 
 The VOC is a PD controller on the object's 7 DoF (free root + hinge) towards the reference state at
 t+1, applied as generalized forces (``qfrc_applied``, ``voc_generalized``: one stable PD with the
-object's coupled 7 x 7 mass matrix, ``ObjectMassTable``; the weight and the reference's inertial
-force fed forward with the assistance level kp / kp0), with per-world gains drawn between a lower
+object's coupled 7 x 7 mass matrix, ``ObjectMassTable``, for the state at the end of the control
+step, with the reference's acceleration; the object's weight, damping and velocity-product forces
+cancelled; all with the assistance level kp / kp0), with per-world gains drawn between a lower
 and an upper bound at every reset and every component clamped to +-force_range. Zero gains give
 exactly zero force.
 
@@ -162,21 +163,6 @@ class VOCCurriculum:
         self._prev = [tuple(p) for p in s["prev"]]
 
 
-def _stable_pd(e, ev, kp, kv, mass, dt):
-    """Implicit PD: the force that the next step's velocity would see, stable at any gain
-    (f = (kp e + kv ev) / (1 + (kp dt + kv) dt / m) with the velocity term taken implicitly).
-    `mass` may be a full mass matrix (W, n, n): then f = M (M + (kp dt + kv) dt)^-1 (kp e + kv ev)."""
-    if getattr(mass, "ndim", 0) == 3:
-        import torch
-
-        k = kp * e + kv * ev
-        c = ((kp * dt + kv) * dt).reshape(-1, 1, 1)
-        eye = torch.eye(mass.shape[-1], dtype=mass.dtype, device=mass.device)
-        y = torch.linalg.solve(mass + c * eye, k.unsqueeze(-1))
-        return (mass @ y).squeeze(-1)
-    return (kp * e + kv * ev) / (1.0 + (kp * dt + kv) * dt / mass)
-
-
 def _quat_to_mat(q):
     import torch
 
@@ -318,58 +304,58 @@ class ObjectMassTable:
         return out
 
 
+def semi_implicit_share(substeps: int) -> float:
+    """The share of dt^2 a by which `substeps` semi-implicit Euler steps (velocity first, then the
+    pose with the new velocity) under a constant acceleration a move the pose over dt:
+    x(dt) = x + dt v + (n + 1) / (2 n) dt^2 a (1 for one step, 3/4 for the 60 Hz control step's two)."""
+    n = int(substeps)
+    return (n + 1) / (2.0 * n)
+
+
 def voc_generalized(pos, quat, linvel, angvel, alpha, alpha_vel, tpos, tquat, tlinvel, tangvel, talpha,
-                    talpha_vel, kp, kv, force_range, mass_matrix, dt: float, feedforward=None):
+                    talpha_vel, kp, kv, force_range, mass_matrix, dt: float, feedforward=None, accel=None,
+                    substeps: int = 1):
     """The VOC as generalized forces (W, 7) on the object's own DoF (free root: world force at the
     root body's origin, body-frame torque; hinge torque), in MuJoCo's qfrc order.
 
-    Stable PD on all seven DoF together with the object's coupled mass matrix (W, 7, 7):
-    f = M (M + (kp dt + kv) dt)^-1 (kp e + kv ev). With separate per-part PDs, each near dead-beat
-    at these gains, the lid's reaction on the base and the base's on the lid are fed back twice
-    (the effective hinge inertia with the base free is smaller than the lid's own): the hinge
-    oscillated at the control rate and diverged on the mixer. Errors: root position (world),
-    Log(q* q^-1) and angular velocity in the body frame (velocities given in the world frame),
-    hinge. `feedforward` (W, 7) is added before the clamp of every component to +-force_range."""
+    Stable PD (Tan et al. 2011) on all seven DoF together with the object's coupled mass matrix
+    M (W, 7, 7), for the state at the end of the control step `dt` over which the force is held:
+    the step's acceleration a solves (M + c I) a = M accel + kp e + kv ev, with e the target pose
+    minus the pose the object would coast to (pose + dt v), ev the target velocity minus the
+    velocity, c = (kp s dt + kv) dt and s = semi_implicit_share(substeps) (how much of dt^2 a the
+    integrator turns into pose); f = M a + `feedforward` (W, 7, the forces that cancel the object's
+    own: weight, damping, velocity products), every component clamped to +-force_range.
+
+    On the reference (the object at step t's pose with the velocity it arrived with, the target
+    t+1's pose and the velocity of the step t -> t+1, `accel` the reference's acceleration over it)
+    the PD's errors are those the acceleration itself closes, and a = accel (one substep; with more,
+    a little over it, which closes the pose the integrator's earlier velocity update leaves short).
+    The PD used to take the pose error from where the object is, not where it coasts to: at a
+    constant speed v it then pushed until the object ran one control step ahead (the real ketchup
+    turning at 11 rad/s: 10.9 deg off; now 1.6). With separate per-part PDs, each near dead-beat at
+    these gains, the lid's reaction on the base and the base's on the lid were fed back twice: the
+    hinge oscillated at the control rate and diverged on the mixer. Errors: root position (world),
+    Log(q* q^-1) and angular velocity in the body frame (velocities given in the world frame), hinge.
+    Zero gains, `accel` and `feedforward` give exactly zero."""
     import torch
 
     from fold_warp.sim.rewards import quat_apply_inv, quat_err_rotvec
 
+    vel = torch.cat([linvel, quat_apply_inv(quat, angvel), alpha_vel[:, None]], 1)
     e = torch.cat([tpos - pos, quat_apply_inv(quat, quat_err_rotvec(tquat, quat)), (talpha - alpha)[:, None]], 1)
-    ev = torch.cat([tlinvel - linvel, quat_apply_inv(quat, tangvel - angvel), (talpha_vel - alpha_vel)[:, None]], 1)
-    f = _stable_pd(e, ev, kp[:, None], kv[:, None], mass_matrix, dt)
+    e = e - dt * vel
+    ev = torch.cat([tlinvel, quat_apply_inv(quat, tangvel), talpha_vel[:, None]], 1) - vel
+    M = mass_matrix
+    k = kp[:, None] * e + kv[:, None] * ev
+    if accel is not None:
+        k = k + (M @ accel.unsqueeze(-1)).squeeze(-1)
+    c = ((kp * semi_implicit_share(substeps) * dt + kv) * dt).reshape(-1, 1, 1)
+    eye = torch.eye(M.shape[-1], dtype=M.dtype, device=M.device)
+    # solve_ex: no error check, so no host synchronisation on a GPU (M + c I is positive definite)
+    f = (M @ torch.linalg.solve_ex(M + c * eye, k.unsqueeze(-1))[0]).squeeze(-1)
     if feedforward is not None:
         f = f + feedforward
     r = force_range[:, None]
     return torch.maximum(torch.minimum(f, r), -r)
 
 
-def voc_wrench(com, com_vel, quat, angvel, alpha, alpha_vel, tcom, tcom_vel, tquat, tangvel, talpha, talpha_vel,
-               kp, kv, force_range, mass, inertia, hinge_inertia, dt: float = 1.0 / 60.0, weight=None,
-               body_frame: bool = False):
-    """The VOC on the object's 7 DoF (torch, world frame): (force (W, 3) and torque (W, 3) at the root
-    body's centre of mass, hinge torque (W,)).
-
-    PD towards the target at t+1 on the centre of mass, on Log(q* q^-1) and on the hinge, in the
-    stable implicit form (explicit PD on a light object at 120 Hz would diverge); with `body_frame`
-    the rotation part is computed and returned in the body frame with `inertia` per axis (3,) or the
-    full body-frame matrix (W, 3, 3) (``ObjectMassTable``); `weight` (W, 3) a
-    feed-forward force (weight compensation, scaled by the caller with the assistance level).
-    Every component is clamped to +-force_range; zero gains and zero weight give exactly zero."""
-    import torch
-
-    from fold_warp.sim.rewards import quat_err_rotvec
-
-    kp_, kv_ = kp[:, None], kv[:, None]
-    f = _stable_pd(tcom - com, tcom_vel - com_vel, kp_, kv_, mass, dt)
-    if weight is not None:
-        f = f + weight
-    e_rot, e_w = quat_err_rotvec(tquat, quat), tangvel - angvel
-    if body_frame:  # per-axis inertia (3,) of the body: errors and the torque in the body frame
-        from fold_warp.sim.rewards import quat_apply_inv
-
-        e_rot, e_w = quat_apply_inv(quat, e_rot), quat_apply_inv(quat, e_w)
-    tau = _stable_pd(e_rot, e_w, kp_, kv_, inertia, dt)
-    h = _stable_pd(talpha - alpha, talpha_vel - alpha_vel, kp, kv, hinge_inertia, dt)
-    r = force_range
-    clamp = lambda x, rr: torch.maximum(torch.minimum(x, rr), -rr)  # noqa: E731
-    return clamp(f, r[:, None]), clamp(tau, r[:, None]), clamp(h, r)
