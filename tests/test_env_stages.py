@@ -17,6 +17,7 @@ from fold_warp.env.state import anchor_world, hand_state, object_state
 from fold_warp.env.tables import contact_slots, reference_gacc
 from fold_warp.env.terminations import Terminations
 from fold_warp.errors import SimulationError
+from fold_warp.sim import rewards as R
 
 RNG = np.random.default_rng(11)
 f32 = lambda x: torch.tensor(np.asarray(x), dtype=torch.float32)  # noqa: E731
@@ -412,3 +413,22 @@ def test_step_runs_the_stages_in_order(make_env):
     assert "assistance" not in imit.profile and "physics" in imit.profile
     with pytest.raises(SimulationError, match="env rewards 'nope'"):
         make_env(rewards="nope")
+
+
+def test_quat_apply_is_the_quaternion_product_with_broadcasting():
+    """The closed-form rotation (a few tensor operations; it was two quaternion products, ~70 kernel
+    launches a call on a GPU) equals q v q* and q* v q for any q, unit or not, with q broadcast over
+    vectors and the reverse, against SciPy for unit q."""
+    g = np.random.default_rng(4)
+    q = torch.tensor(g.normal(size=(5, 1, 4)))
+    v = torch.tensor(g.normal(size=(5, 7, 3)))
+    qv = torch.cat([torch.zeros_like(v[..., :1]), v], -1)
+    want = R.quat_mul(R.quat_mul(q.expand(5, 7, 4), qv), R.quat_conj(q).expand(5, 7, 4))[..., 1:]
+    want_inv = R.quat_mul(R.quat_mul(R.quat_conj(q).expand(5, 7, 4), qv), q.expand(5, 7, 4))[..., 1:]
+    torch.testing.assert_close(R.quat_apply(q, v), want, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(R.quat_apply_inv(q, v), want_inv, rtol=1e-12, atol=1e-12)
+    qu = torch.tensor(_quats(6, seed=2))
+    vv = torch.tensor(g.normal(size=(3,)))
+    got = R.quat_apply(qu, vv)  # one vector, six rotations
+    np.testing.assert_allclose(got.numpy(), _rot(qu.numpy()).apply(vv.numpy()), atol=1e-12)
+    np.testing.assert_allclose(R.quat_apply_inv(qu, got).numpy(), np.tile(vv.numpy(), (6, 1)), atol=1e-12)

@@ -65,13 +65,24 @@ def quat_conj(q):
     return torch.cat([q[..., :1], -q[..., 1:]], -1)
 
 
+def _rotate(q, v, sign: float):
+    """q v q* (sign +1) or q* v q (sign -1) in closed form, (w^2 - |u|^2) v + 2 (u.v) u +- 2 w (u x v)
+    with q = (w, u): the same as the two quaternion products for any q (unit or not), in ~15 tensor
+    operations instead of ~70 (each one a kernel launch on a GPU; the VOC, rewards and observations
+    rotate a dozen vectors per control step)."""
+    w, u = q[..., :1], q[..., 1:]
+    u, v = torch.broadcast_tensors(u, v)
+    w = w.expand(u.shape[:-1] + (1,))
+    return ((w * w - (u * u).sum(-1, keepdim=True)) * v + (2.0 * (u * v).sum(-1, keepdim=True)) * u
+            + (2.0 * sign) * w * torch.linalg.cross(u, v, dim=-1))
+
+
 def quat_apply(q, v):
-    qv = torch.cat([torch.zeros_like(v[..., :1]), v], -1)
-    return quat_mul(quat_mul(q, qv), quat_conj(q))[..., 1:]
+    return _rotate(q, v, 1.0)
 
 
 def quat_apply_inv(q, v):
-    return quat_apply(quat_conj(q), v)
+    return _rotate(q, v, -1.0)
 
 
 def quat_err_rotvec(q_target, q):
