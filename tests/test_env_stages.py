@@ -165,8 +165,8 @@ def test_feed_forward_weight_damping_and_velocity_forces_scaled_by_the_level():
     W, T = 3, 4
     g = f32(RNG.normal(size=(W, 7)))
     vf = f32(RNG.normal(size=(W, 7)))
-    tb = SimpleNamespace(obj_mass_table=SimpleNamespace(gravity=lambda quat, alpha, grav: g.clone() * grav / 9.81,
-                                                        velocity_forces=lambda quat, alpha, w: vf * w[:, :1]),
+    tb = SimpleNamespace(obj_mass_table=SimpleNamespace(gravity=lambda quat, alpha, grav, lookup=None: g.clone() * grav / 9.81,
+                                                        velocity_forces=lambda quat, alpha, w, lookup=None: vf * w[:, :1]),
                          hinge_damping=0.3, r_alpha_vel=f32(RNG.normal(size=T)))
     tn, level = torch.tensor([1, 3, 0]), f32([1.0, 0.5, 0.0])
     w = f32(RNG.normal(size=(W, 3)))

@@ -33,18 +33,18 @@ def prescribe_object(qpos, qvel, tables, t0, t1, u: float) -> None:
     v[:, tb.hinge_v] = tb.r_alpha_vel[t0]
 
 
-def feed_forward(tables, quat, alpha, tn, level, gravity: float, angvel_b=None):
+def feed_forward(tables, quat, alpha, tn, level, gravity: float, angvel_b=None, lookup=None):
     """(W, 7) the generalized force that cancels the object's own at step `tn`: its weight (at its
     centre of mass, the lid's about the hinge), the hinge damping at that step's speed and, with
     `angvel_b` (W, 3), the velocity-product forces of the object turning
     (`ObjectMassTable.velocity_forces`: the real objects' centre of mass lies away from their root's
     origin, and without them the real ketchup lagged 1.4 cm); times `level` (W,), the current
     assistance kp / kp0. The reference motion's own acceleration goes through the VOC's PD
-    (`voc_generalized`'s `accel`)."""
-    ff = tables.obj_mass_table.gravity(quat, alpha, gravity)
+    (`voc_generalized`'s `accel`). `lookup`: ObjectMassTable.lookup(alpha), when the caller has it."""
+    ff = tables.obj_mass_table.gravity(quat, alpha, gravity, lookup=lookup)
     ff[:, 6] += tables.hinge_damping * tables.r_alpha_vel[tn]
     if angvel_b is not None:
-        ff = ff + tables.obj_mass_table.velocity_forces(quat, alpha, angvel_b)
+        ff = ff + tables.obj_mass_table.velocity_forces(quat, alpha, angvel_b, lookup=lookup)
     return ff * level[:, None]
 
 
@@ -65,8 +65,9 @@ def voc_force(tables, obj, tn, kp_gain, kv_gain, force_range, kp0: float, gravit
     # one stable PD on the object's seven DoF with its coupled mass matrix (ObjectMassTable), as
     # generalized forces, with the reference's acceleration; the object's own forces (weight, hinge
     # damping, velocity products) cancelled; both with the assistance level
-    M = tb.obj_mass_table.mass_matrix(obj.quat, obj.alpha)
-    ff = feed_forward(tb, obj.quat, obj.alpha, tv, level, gravity, obj.angvel_b)
+    lk = tb.obj_mass_table.lookup(obj.alpha)  # one interpolation over the hinge angle for all tables
+    M = tb.obj_mass_table.mass_matrix(obj.quat, obj.alpha, lk)
+    ff = feed_forward(tb, obj.quat, obj.alpha, tv, level, gravity, obj.angvel_b, lk)
     return voc_generalized(obj.pos, obj.quat, obj.linvel, av, obj.alpha, obj.alpha_vel, tb.r_pos[tn], tb.r_quat[tn],
                            tb.r_linvel[tv], tb.r_angvel[tv], tb.r_alpha[tn], tb.r_alpha_vel[tv], kp_gain, kv_gain,
                            force_range, M, tb.voc_dt, ff, tb.r_gacc[tv] * level[:, None], tb.voc_substeps)

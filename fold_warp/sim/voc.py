@@ -242,31 +242,38 @@ class ObjectMassTable:
             i = int(m.body_parentid[i])
         return False
 
-    def _lerp(self, table, alpha):
+    def lookup(self, alpha):
+        """The interpolation of every table at hinge angles `alpha` (W,): (lower index, weight), to
+        pass as `lookup` to the methods below when several are evaluated at the same angles (the VOC:
+        one lookup instead of five)."""
         import torch
 
         a = self.t_alpha
         x = torch.clamp(alpha, a[0], a[-1])
         i = torch.clamp(torch.searchsorted(a, x.contiguous()) - 1, 0, len(a) - 2)
-        u = ((x - a[i]) / (a[i + 1] - a[i])).clamp(0.0, 1.0)
+        return i, ((x - a[i]) / (a[i + 1] - a[i])).clamp(0.0, 1.0)
+
+    def _lerp(self, table, alpha, lookup=None):
+        i, u = self.lookup(alpha) if lookup is None else lookup
         u = u.reshape((-1,) + (1,) * (table.ndim - 1))
         return table[i] + u * (table[i + 1] - table[i])
 
     def __call__(self, alpha):
         """(W,) hinge angles -> centre of mass (W, 3) and inertia (W, 3, 3), root body frame."""
-        return self._lerp(self.t_com, alpha), self._lerp(self.t_inertia, alpha)
+        lk = self.lookup(alpha)
+        return self._lerp(self.t_com, alpha, lk), self._lerp(self.t_inertia, alpha, lk)
 
-    def mass_matrix(self, quat, alpha):
+    def mass_matrix(self, quat, alpha, lookup=None):
         """(W, 7, 7) MuJoCo's mass matrix of the object's own DoF (free root: world-frame translation,
         body-frame rotation; hinge) at orientation `quat` (W, 4) and hinge angle `alpha` (W,)."""
         import torch
 
-        M0 = self._lerp(self.t_mass_matrix, alpha)
+        M0 = self._lerp(self.t_mass_matrix, alpha, lookup)
         T = torch.eye(7, dtype=M0.dtype, device=M0.device).repeat(len(alpha), 1, 1)
         T[:, :3, :3] = _quat_to_mat(quat)
         return T @ M0 @ T.transpose(1, 2)
 
-    def gravity(self, quat, alpha, g: float = 9.81):
+    def gravity(self, quat, alpha, g: float = 9.81, lookup=None):
         """(W, 7) the generalized force that holds the object's weight (the negated gravity force)."""
         import torch
 
@@ -275,16 +282,16 @@ class ObjectMassTable:
         W = len(alpha)
         up = torch.zeros(W, 3, dtype=torch.float32, device=alpha.device)
         up[:, 2] = g
-        com_w = quat_apply(quat, self._lerp(self.t_com, alpha))
+        com_w = quat_apply(quat, self._lerp(self.t_com, alpha, lookup))
         up_b = quat_apply_inv(quat, up)
         out = torch.zeros(W, 7, dtype=torch.float32, device=alpha.device)
         out[:, :3] = self.mass * up
         out[:, 3:6] = self.mass * quat_apply_inv(quat, torch.cross(com_w, up, dim=-1))
-        lid = torch.cross(self._lerp(self.t_lid_moment, alpha), up_b, dim=-1)
+        lid = torch.cross(self._lerp(self.t_lid_moment, alpha, lookup), up_b, dim=-1)
         out[:, 6] = (lid * self.t_hinge_axis).sum(-1)
         return out
 
-    def velocity_forces(self, quat, alpha, angvel_b):
+    def velocity_forces(self, quat, alpha, angvel_b, lookup=None):
         """(W, 7) the velocity-product (centrifugal and gyroscopic) generalized forces of the object
         turning at body-frame angular velocity `angvel_b` (W, 3), taken as one rigid body at its hinge
         angle: m R (w x (w x c)) on the root's world translation (c: the centre of mass in the root
@@ -294,8 +301,8 @@ class ObjectMassTable:
         (the lid's own reaction is not fed forward)."""
         import torch
 
-        c = self._lerp(self.t_com, alpha)
-        i_o = self._lerp(self.t_mass_matrix, alpha)[:, 3:6, 3:6]
+        c = self._lerp(self.t_com, alpha, lookup)
+        i_o = self._lerp(self.t_mass_matrix, alpha, lookup)[:, 3:6, 3:6]
         w = angvel_b
         out = torch.zeros(len(alpha), 7, dtype=c.dtype, device=c.device)
         centripetal = torch.cross(w, torch.cross(w, c, dim=-1), dim=-1)
