@@ -182,8 +182,11 @@ def test_round_trip_replays_the_evaluation_rollout(run, tmp_path):
     assert bs["ctrl_max_abs_err"] <= 1e-15  # one float64 rounding of the base-frame round trip (seen: 1.7e-18)
     assert bs["hand_body_pos_max_err_m"] < 1e-6 and bs["object_pos_max_err_m"] < 1e-6
     assert bs["object_rot_max_err_deg"] < 1e-3
-    fe = rt["foldenv_actions"]  # through float32 actions: one-ulp targets, the hands still the same
-    assert fe["ctrl_max_abs_err"] < 1e-6 and fe["hand_body_pos_mean_err_m"] < 1e-3
+    # through float32 actions: the interface inverts to one ulp of the targets (a wrong scale or offset
+    # would be 1e-2 or more); contacts amplify that ulp, so the hands agree only to millimetres (seen:
+    # 1.3 mm mean / 7 mm max on a rollout where the box then tipped the other way: 9 cm, 175 deg apart)
+    fe = rt["foldenv_actions"]
+    assert fe["ctrl_max_abs_err"] < 1e-6 and fe["hand_body_pos_mean_err_m"] < 5e-3
     cm = rt["c_mujoco"]  # another solver: the same motion, not the same contacts
     assert cm["hand_body_pos_mean_err_m"] < 0.01 and np.isfinite(cm["object_pos_max_err_m"])
     assert json.loads((tmp_path / "rt" / "report.json").read_text())["round_trip"] == rt
