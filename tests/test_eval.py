@@ -401,6 +401,7 @@ def test_replays_of_one_imitator_differing_in_the_last_digits_agree():
     report's note that two runs' replays differ fired on the first H200 sweep for 1e-7. It now
     fires beyond REPLAY_RTOL, names the metric and the size, and labels the residual's imitator as
     the one inside its policy file."""
+    from fold_warp.eval.evaluate import FROZEN_IMITATOR
     from fold_warp.eval.report import REPLAY_RTOL, _imitator, collect_cells
 
     agg = {"sr": 0.55, "pos_cm": 12.7347, "rot_deg": 12.2788, "joint_deg": 34.78, "contact_mean": 0.81}
@@ -410,7 +411,7 @@ def test_replays_of_one_imitator_differing_in_the_last_digits_agree():
                 "replay": {"method": "replay", "available": True, "imitator": f"/r/{method}/x.pt", "source": source,
                            "aggregate": a}}
 
-    res = ev("residual", agg, "the frozen imitator inside the residual policy")
+    res = ev("residual", agg, FROZEN_IMITATOR)
     close = {**agg, "pos_cm": agg["pos_cm"] * (1 + 0.5 * REPLAY_RTOL)}
     *_, notes, _ = collect_cells([("R", res), ("B", ev("baseline", close, "the sibling imitator run"))])
     assert notes == []

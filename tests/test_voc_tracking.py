@@ -183,7 +183,7 @@ def test_voc_keeps_a_fast_object_on_the_reference(substeps):
     for k in range(T - 1):
         tn, tv = k + 1, k
         qw = q.as_quat()[[3, 0, 1, 2]]
-        f = voc_generalized(f64(x[None]), f64(qw[None]), f64(v[None, :3]), f64(q.apply(v[3:6])[None]), f64([a_]),
+        f = voc_generalized(f64(x[None]), f64(qw[None]), f64(v[None, :3]), f64(v[None, 3:6]), f64([a_]),
                             f64([v[6]]), f64(pos[tn][None]), f64(quat[tn][None]), f64(linvel[tv][None]),
                             f64(angvel[tv][None]), f64([alpha[tn]]), f64([alpha_vel[tv]]), kp, kv, fr,
                             f64(M[None]), dt, None, f64(gacc[tv][None]), substeps)[0].numpy()

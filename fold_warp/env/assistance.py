@@ -60,7 +60,6 @@ def voc_force(tables, obj, tn, kp_gain, kv_gain, force_range, kp0: float, gravit
 
     tb = tables
     tv = (tn - 1).clamp(min=0)
-    av = R.quat_apply(obj.quat, obj.angvel_b)
     level = kp_gain / kp0
     # one stable PD on the object's seven DoF with its coupled mass matrix (ObjectMassTable), as
     # generalized forces, with the reference's acceleration; the object's own forces (weight, hinge
@@ -68,7 +67,7 @@ def voc_force(tables, obj, tn, kp_gain, kv_gain, force_range, kp0: float, gravit
     lk = tb.obj_mass_table.lookup(obj.alpha)  # one interpolation over the hinge angle for all tables
     M = tb.obj_mass_table.mass_matrix(obj.quat, obj.alpha, lk)
     ff = feed_forward(tb, obj.quat, obj.alpha, tv, level, gravity, obj.angvel_b, lk)
-    return voc_generalized(obj.pos, obj.quat, obj.linvel, av, obj.alpha, obj.alpha_vel, tb.r_pos[tn], tb.r_quat[tn],
+    return voc_generalized(obj.pos, obj.quat, obj.linvel, obj.angvel_b, obj.alpha, obj.alpha_vel, tb.r_pos[tn], tb.r_quat[tn],
                            tb.r_linvel[tv], tb.r_angvel[tv], tb.r_alpha[tn], tb.r_alpha_vel[tv], kp_gain, kv_gain,
                            force_range, M, tb.voc_dt, ff, tb.r_gacc[tv] * level[:, None], tb.voc_substeps)
 

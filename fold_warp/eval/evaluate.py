@@ -35,6 +35,7 @@ from fold_warp.eval.metrics import (CHORD_KEYS, HAND_KEYS, KEYS, add_auc, cws_me
                                     hand_tracking_metrics, sample_part_points, trajectory_metrics)
 from fold_warp.geometry import quat_to_mat
 
+FROZEN_IMITATOR = "the frozen imitator inside the residual policy"  # a replay's `source` for a residual run
 REPLAY_ENV = ("residual mode: dynamic object, field on, zero residual, VOC gains and force range exactly 0, "
               "deterministic")
 REFERENCE_REPLAY_ENV = ("the run's own environment (dynamic object, its action mapping) with the actions that "
@@ -216,7 +217,7 @@ def _replay_imitator(run: Path, st, policy, ppath, device):
     from fold_warp.rl.policies import ResidualPolicy
 
     if isinstance(policy, ResidualPolicy):
-        return policy.imitator, ppath, "the frozen imitator inside the residual policy"
+        return policy.imitator, ppath, FROZEN_IMITATOR
     if st.mode == "imitator":
         return policy, ppath, "this run's policy"
     sib = run.parent / "imitator" / "checkpoints" / "policy.pt"

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from fold_warp.errors import FoldError
+from fold_warp.eval.evaluate import FROZEN_IMITATOR
 from fold_warp.eval.metrics import CHORD_KEYS, HAND_KEYS, KEYS, POS_THRESH, ROT_THRESH_DEG, aggregate
 
 TABLES = {"main": KEYS, "chord": CHORD_KEYS}
@@ -61,7 +62,7 @@ def table_of(e: dict) -> str:
 def _imitator(replay: dict) -> str:
     if not replay.get("imitator"):
         return ""
-    inside = str(replay.get("source", "")).startswith("the frozen imitator inside")
+    inside = replay.get("source") == FROZEN_IMITATOR
     return f" ({'the imitator inside ' if inside else 'imitator '}{replay['imitator']})"
 
 

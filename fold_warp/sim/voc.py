@@ -319,7 +319,7 @@ def semi_implicit_share(substeps: int) -> float:
     return (n + 1) / (2.0 * n)
 
 
-def voc_generalized(pos, quat, linvel, angvel, alpha, alpha_vel, tpos, tquat, tlinvel, tangvel, talpha,
+def voc_generalized(pos, quat, linvel, angvel_b, alpha, alpha_vel, tpos, tquat, tlinvel, tangvel, talpha,
                     talpha_vel, kp, kv, force_range, mass_matrix, dt: float, feedforward=None, accel=None,
                     substeps: int = 1):
     """The VOC as generalized forces (W, 7) on the object's own DoF (free root: world force at the
@@ -342,13 +342,14 @@ def voc_generalized(pos, quat, linvel, angvel, alpha, alpha_vel, tpos, tquat, tl
     turning at 11 rad/s: 10.9 deg off; now 1.6). With separate per-part PDs, each near dead-beat at
     these gains, the lid's reaction on the base and the base's on the lid were fed back twice: the
     hinge oscillated at the control rate and diverged on the mixer. Errors: root position (world),
-    Log(q* q^-1) and angular velocity in the body frame (velocities given in the world frame), hinge.
+    Log(q* q^-1) and angular velocity in the body frame (the object's `angvel_b` in its body frame,
+    as MuJoCo's free joint holds it; the target's `tangvel` in the world frame), hinge.
     Zero gains, `accel` and `feedforward` give exactly zero."""
     import torch
 
     from fold_warp.sim.rewards import quat_apply_inv, quat_err_rotvec
 
-    vel = torch.cat([linvel, quat_apply_inv(quat, angvel), alpha_vel[:, None]], 1)
+    vel = torch.cat([linvel, angvel_b, alpha_vel[:, None]], 1)
     e = torch.cat([tpos - pos, quat_apply_inv(quat, quat_err_rotvec(tquat, quat)), (talpha - alpha)[:, None]], 1)
     e = e - dt * vel
     ev = torch.cat([tlinvel, quat_apply_inv(quat, tangvel), talpha_vel[:, None]], 1) - vel
