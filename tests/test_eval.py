@@ -256,13 +256,14 @@ def test_imitator_row_reports_hand_tracking(runs, evaluated):
     assert h["joint_target_deg"] < 1e-3
     assert h["joint_pos_deg"] < 2.0 and h["keypoint_cm"] < 1.0 and h["fingertip_cm"] < 1.0
     assert h["wrist_pos_cm"] < 1.0 and h["wrist_rot_deg"] < 2.0
-    # the right wrist commanded 5 cm off (0.5 x 0.1 m per unit action): 2.5 cm mean over both hands
+    # the right wrist commanded 5 cm up (0.5 x 0.1 m per unit action; up, where nothing is in its way:
+    # sideways the xhand's fingers meet the bottle): 2.5 cm mean over both hands
     env = eval_env(scene, clip, ref, 1, "cpu", "imitator", {})
     o = env.n_act[0]
 
     def shifted(_):
         a = env.reference_action()
-        a[:, o] = 0.5
+        a[:, o + 2] = 0.5
         return a
 
     arr = rollout(env, shifted, 20)

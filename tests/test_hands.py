@@ -127,6 +127,24 @@ def test_thumb_tip_stays_ahead_of_the_wrist_like_the_real_hands(hand, z_range):
     assert z_range[0] - 1 < min(z) and max(z) < z_range[1] + 1, (min(z), max(z))
 
 
+def test_xhand_takes_the_xhand1_layout():
+    """The built-in xhand has the XHAND1's joint layout (its public description, turned into the hand
+    frame): straight fingers 200-206 mm long from the wrist, the thumb pointing out of the palm's side
+    (its tip 157 mm out); its first joint turns it in front of the palm (-y on the right hand), its
+    two flexion joints then curl it towards the fingers and across to the pinky, as opposition does.
+    The old layout (a palm-side thumb, fingers from 100 mm) left 20.6 mm on the real notebook clip."""
+    zero = _tips_in_palm_frame("xhand", "right", np.zeros(12))[:5] * 1000.0
+    np.testing.assert_allclose(zero[0], (156.8, -22.1, 28.7), atol=0.1)
+    np.testing.assert_allclose(zero[1:, 2], (205.7, 206.2, 203.2, 200.2), atol=0.1)
+    np.testing.assert_allclose(zero[1:, 0], (26.5, 4.0, -16.0, -36.0), atol=0.1)  # index -> pinky, 20 mm apart
+    turned = _tips_in_palm_frame("xhand", "right", np.r_[1.5, np.zeros(11)])[0] * 1000.0
+    assert turned[1] < -140 and abs(turned[2] - zero[0][2]) < 0.1  # about the hand's long axis
+    opposed = _tips_in_palm_frame("xhand", "right", np.r_[1.5, 0.8, 0.8, np.zeros(9)])[0] * 1000.0
+    assert opposed[2] > 110 and opposed[0] < 0 and opposed[1] < -70  # in front of the middle finger
+    curled = _tips_in_palm_frame("xhand", "right", np.r_[0, 0, 0, 0, 1.0, 1.0, np.zeros(6)])[1] * 1000.0
+    assert curled[1] < -80 and curled[2] < 125  # the index curls towards the palm (-y on the right)
+
+
 USER_HAND = """<mujoco><worldbody>
 <body name="base"><geom type="box" size=".04 .01 .05"/>
   <body name="f1" pos=".02 0 .05"><joint name="f1j" axis="1 0 0" range="0 1.5"/>

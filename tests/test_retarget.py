@@ -13,6 +13,9 @@ from fold_warp.sim.scene import build_scene
 # fingertip error bounds (mm, mean over frames and tips) stated in the README (25 / 45 / 25 / 25 before
 # the mounting-offset fit, the wrist in the IK and the IK's contact rows)
 TIP_MEAN_MM = {"inspire": 20.0, "allegro": 20.0, "xhand": 15.0, "schunk": 20.0}
+# and their largest single fingertip error on this clip (measured 39 / 50 / 37 / 46 mm): the xhand's was
+# 113 mm when the penetration repair cleared a 2 mm thumb dent by swinging the thumb shut
+TIP_MAX_MM = {"inspire": 50.0, "allegro": 60.0, "xhand": 50.0, "schunk": 55.0}
 PENETRATION_MM = 3.0
 
 
@@ -28,6 +31,7 @@ def test_retarget_every_hand_within_bounds(hand, ketchup_clip, tmp_path):
     m = ref.metrics
     assert m["frames"] == ketchup_clip.n_steps == 199
     assert m["fingertip_err_mm_mean"] < TIP_MEAN_MM[hand], m
+    assert m["fingertip_err_mm_max"] < TIP_MAX_MM[hand], m
     assert m["penetration_mm_max"] < PENETRATION_MM, m
     assert m["joint_limit_violations"] == 0
     # the wrist follows the human wrist (up to the mounting offset, the IK's correction and the
@@ -326,3 +330,23 @@ def test_lm_steps_never_raise_the_cost(ketchup_clip):
                     costs.append(ik.solve_hand(m, d, qpos, k, targets, q0, jacp, iters, 1e-4, prior,
                                                (others, 30.0, 0.001))[1])
                 assert costs[1] <= costs[0], (t, s, f, costs)
+
+
+def test_wrist_reset_lets_the_ik_leave_a_pushed_correction(ketchup_clip):
+    """The xhand's long fingers start the synthetic ketchup clip inside the bottle: the contact rows push
+    both wrists 4 cm off the mounted human wrist, and a correction warm-started step to step stayed
+    there (the left wrist's median 18 mm off). Restarting every 10th step from the mounted wrist
+    (`wrist_reset_every`, the default) lets the IK come back: the median falls below half, and the
+    fingertips come closer too (10.8 -> 8.6 mm): the pushed correction was a local minimum of the same cost."""
+    from fold_warp.retarget.kinematics import wrist_targets
+
+    scene = build_scene("xhand", "ketchup")
+    res = {}
+    for every in (0, 10):
+        ref = retarget(scene, ketchup_clip, RetargetConfig(wrist_reset_every=every, mount_fit_rounds=0, repair_iters=0))
+        offsets = {s: np.asarray(ref.metrics["mount_offset_m"][s]) for s in ("left", "right")}
+        mounted = wrist_targets(ketchup_clip, offsets)
+        res[every] = (ref.metrics["fingertip_err_mm_mean"],
+                      np.median(np.linalg.norm(ref.wrist_qpos["left"][:, :3] - mounted["left"][:, :3], axis=1)))
+    assert res[0][1] > 0.015 and res[10][1] < 0.5 * res[0][1], res
+    assert res[10][0] < res[0][0] - 1.0, res

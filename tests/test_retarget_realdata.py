@@ -18,8 +18,9 @@ pytestmark = pytest.mark.skipif(not (REAL / "processed").is_dir(), reason="../sh
 
 KETCHUP, NOTEBOOK = "ketchup-30-130-s01-use_01", "notebook-30-330-s01-use_01"
 # fingertip error mean (mm) on the real clips: the synthetic clips' bounds of test_retarget (the
-# README's "synthetic bounds"), the schunk's notebook above them (its thumb and ring/pinky coupling)
-TIP_MEAN_MM = {"inspire": 20.0, "allegro": 25.0, "xhand": 25.0, "schunk": 20.0}
+# README's "synthetic bounds"), the allegro's notebook above them (20.6 mm: the Allegro is 1.5-1.9x a
+# human hand); the xhand's was 20.6 mm on the notebook before it took the XHAND1's layout
+TIP_MEAN_MM = {"inspire": 20.0, "allegro": 25.0, "xhand": 15.0, "schunk": 20.0}
 CASES = [pytest.param(h, t, marks=() if (h, t) == ("inspire", KETCHUP) else pytest.mark.slow)
          for h in TIP_MEAN_MM for t in (KETCHUP, NOTEBOOK)]
 

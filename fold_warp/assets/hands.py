@@ -205,23 +205,28 @@ def inspire() -> HandDesign:
 
 
 def xhand() -> HandDesign:
-    # Robotera XHAND1: 12 actuated joints (thumb 3, index 3 with abduction, middle/ring/pinky 2);
-    # about 1.1 kg.
-    def f(name, x, lp, ld, abd=False):
+    # Robotera XHAND1: 12 actuated joints (thumb 3, index 3 with abduction, middle/ring/pinky 2), no
+    # couplings; about 1.1 kg. Joint positions and axes at zero pose as the XHAND1's public description
+    # has them (its right hand's frame turned into this module's left-hand design frame): the fingers
+    # straight, their knuckles 102-108 mm from the wrist, 20 mm apart; the thumb beside the palm,
+    # pointing away from it (its tip 157 mm out), turned about the hand's long axis by its first joint
+    # and flexed by two about an axis tilted 15 deg out of the palm plane.
+    def f(name, x, z, abd=False):
         p = name[0]
-        first = [Joint(f"{p}_abd", ABD, (-0.17, 0.17))] if abd else []
-        return _finger(
-            name, (x, 0.0, 0.1), (lp, ld), 0.0095,
-            [first + [Joint(f"{p}_j1", FLEX, (0.0, 1.92))], [Joint(f"{p}_j2", FLEX, (0.0, 1.92))]])
-    # the thumb's distal phalanx has no joint of its own: its second segment spans both phalanges
-    thumb = _finger(
-        "thumb", (0.032, 0.014, 0.03), (0.03, 0.033 + 0.03), 0.0105,
-        [[Joint("t_rot", TWIST, (0.0, 1.83)), Joint("t_j1", FLEX, (-0.7, 1.05))],
-         [Joint("t_j2", FLEX, (0.0, 1.57))]],
-        quat=_qmul(_q(ABD, 65), _q(TWIST, -90)))
-    return HandDesign("xhand", (0.045, 0.016, 0.05), (0.0, 0.0, 0.05), 1.1,
-                      (thumb, f("index", 0.03, 0.045, 0.05, abd=True), f("middle", 0.01, 0.048, 0.052),
-                       f("ring", -0.01, 0.045, 0.05), f("pinky", -0.03, 0.038, 0.044)), kp=2.5, kv=0.08)
+        first = [[Joint(f"{p}_abd", ABD, (-0.174, 0.174))]] if abd else []
+        base = [(x, 0.0065, z - 0.0178)] if abd else []
+        return _finger_through(
+            name, base + [(x, 0.0065, z), (x, 0.0065, z + 0.0558), (x, 0.0065, z + 0.0558 + 0.0422)], 0.0095,
+            first + [[Joint(f"{p}_j1", FLEX, (0.0, 1.919))], [Joint(f"{p}_j2", FLEX, (0.0, 1.919))]])
+    flex = (0.0393, -0.9651, 0.2588)
+    thumb = _finger_through(
+        "thumb", [(0.0228, 0.0095, 0.0305), (0.0514, 0.0178, 0.0287), (0.1067, 0.0201, 0.0287),
+                  (0.1568, 0.0221, 0.0287)], 0.0105,
+        [[Joint("t_rot", TWIST, (0.0, 1.832))], [Joint("t_j1", flex, (-0.698, 1.745))],
+         [Joint("t_j2", flex, (0.0, 1.745))]])
+    return HandDesign("xhand", (0.045, 0.016, 0.05), (-0.005, 0.0, 0.05), 1.1,
+                      (thumb, f("index", 0.0265, 0.1077, abd=True), f("middle", 0.004, 0.1082),
+                       f("ring", -0.016, 0.1052), f("pinky", -0.036, 0.1022)), kp=2.5, kv=0.08)
 
 
 def schunk() -> HandDesign:

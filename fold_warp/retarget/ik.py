@@ -149,13 +149,18 @@ def _pass(scene, d, qpos, kin, wrist, obj_q, targets, config, frames, wrist_w=No
         for side in SIDES:
             k = kin[side]
             prior = None if wrist_w is None else (wrist[side][t], wrist_w[side])
-            # the first step starts from several postures (straight, half and mostly curled),
-            # later steps from the previous solution and from the same posture re-solved
-            starts = [k.lo + f * (k.hi - k.lo) for f in (0.0, 0.25, 0.5)] + [np.clip(0, k.lo, k.hi)] if i == 0 \
-                else [drivers[side]]
+            # the first step starts from several postures (straight, a quarter and half curled, zero),
+            # later steps from the previous solution, each with the wrist at the mounted human wrist
+            # plus `keep` x the previous step's correction; every `wrist_reset_every`-th step the previous posture also starts from the mounted
+            # wrist itself, so a correction the contact rows pushed into a local minimum (a finger
+            # held on the far side of a part) is not carried through the rest of the clip
+            starts = [(k.lo + f * (k.hi - k.lo), 0.0) for f in (0.0, 0.25, 0.5)] + [(np.clip(0, k.lo, k.hi), 0.0)] \
+                if i == 0 else [(drivers[side], 1.0)]
+            if i > 0 and prior is not None and config.wrist_reset_every and i % config.wrist_reset_every == 0:
+                starts.append((drivers[side], 0.0))
             best = None
-            for q0 in starts:
-                qpos[k.wrist_q] = wrist[side][t] + dev[side]
+            for q0, keep in starts:
+                qpos[k.wrist_q] = wrist[side][t] + keep * dev[side]
                 q, cost = solve_hand(m, d, qpos, k, targets[side][t], q0, jacp,
                                      config.iters_first if i == 0 else config.iters, config.damping, prior, collide)
                 if best is None or cost < best[1]:

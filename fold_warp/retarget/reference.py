@@ -30,6 +30,7 @@ class RetargetConfig:
     # human wrist (per m of fingertip error; rotation x the hand's length per rad); None = no correction
     collision_weight: float | None = 30.0  # IK: cost of a hand geom inside the object or support beyond
     # 3/4 of penetration_tol (per m of fingertip error); None = left to the penetration repair
+    wrist_reset_every: int = 10  # IK steps: every k-th also starts from the mounted wrist (0 = never)
 
     def key(self) -> str:
         return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:10]

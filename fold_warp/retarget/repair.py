@@ -1,6 +1,7 @@
 """Penetration repair: MuJoCo's collision detection at the demo object pose; every hand geom more
 than `penetration_tol` inside the object or the table is pushed out (a finger opens or closes its
-own chain as little as needed, a palm or stuck finger moves the wrist out), repeated until clear."""
+own chain, or the wrist goes back towards the mounted wrist, whichever clears it with the least
+fingertip motion; else the wrist moves out), repeated until clear."""
 
 from __future__ import annotations
 
@@ -10,6 +11,12 @@ from scipy.ndimage import gaussian_filter1d
 
 from fold_warp.data.demo import SIDES
 from fold_warp.retarget.kinematics import place_object, wrist_rot
+
+
+# the most a repair move may shift the side's fingertips (summed), per metre of the geom's depth: a
+# dent at the tolerance is left rather than cleared by a finger swung shut (else the wrist move that
+# leaves it shallowest is taken)
+REPAIR_REACH = 10.0
 
 
 def penetrations(m, d, hand_of_geom, obj_geoms, tol):
@@ -38,12 +45,14 @@ def depth(m, d, qpos, hand_of_geom, obj_geoms, tol):
 def repair(m, d, qpos, kin, hand_of_geom, obj_geoms, config, obj_body: int = 0, home_wrist=None):
     """Push hand geoms out of the object/table (qpos in place); returns (remaining depth m, repaired?).
 
-    Per iteration, for every penetrating hand geom: a finger geom opens the joints of its own
-    chain towards straight (the smallest blend that clears it, `_smallest_blend`); a palm
-    geom, or a finger that stays inside even when straight, first takes its wrist back towards
-    `home_wrist` (side -> (6,), the mounted human wrist: the IK's wrist correction is optional) as
-    little as clears it, else moves the wrist out along the contact normal by the depth. The
-    fingertips therefore leave their targets only as far as needed to stop penetrating."""
+    Per iteration, for every penetrating hand geom, the moves that clear it, each the smallest blend
+    that does (`_smallest_blend`): a finger geom's own chain opened towards straight or closed
+    fully, the wrist taken back towards `home_wrist` (side -> (6,), the mounted human wrist: the IK's
+    wrist correction is optional), the wrist moved out (along the contact normal, back from the palm,
+    up or away from the object) by the smallest multiple of the depth; of those, the one that moves
+    the side's fingertips least, if that is at most `REPAIR_REACH` times the geom's depth. Else the
+    wrist move that leaves the geom shallowest. The fingertips therefore leave their targets only as
+    far as needed to stop penetrating."""
     dep, pens = depth(m, d, qpos, hand_of_geom, obj_geoms, config.penetration_tol)
     if dep <= config.penetration_tol:
         return dep, False
@@ -67,8 +76,12 @@ def repair(m, d, qpos, kin, hand_of_geom, obj_geoms, config, obj_body: int = 0, 
 
             if geom_depth(qpos) <= config.penetration_tol:
                 continue  # cleared by an earlier move in this iteration
-            moved = False
-            if cols:  # open the geom's chain towards straight, or close it fully, as little as needed
+            # the candidate moves that clear it, each as little as needed: the geom's chain opened
+            # towards straight or closed fully, the wrist back towards the mounted wrist or moved
+            # out; the one that moves this side's fingertips least is taken (a 2 mm dent is not
+            # worth a thumb swung 10 cm shut when the wrist can take it)
+            moves = []
+            if cols:
                 q_ik = qpos[k.driver_q].copy()
                 for target in (np.clip(0.0, k.lo, k.hi), k.hi):
                     q_end = q_ik.copy()
@@ -77,15 +90,15 @@ def repair(m, d, qpos, kin, hand_of_geom, obj_geoms, config, obj_body: int = 0, 
                     k.set_fingers(trial, q_end)
                     if geom_depth(trial) > config.penetration_tol:
                         continue
+
                     def clears(b):
                         k.set_fingers(trial, q_ik + b * (q_end - q_ik))
                         return geom_depth(trial) <= config.penetration_tol
 
-                    k.set_fingers(qpos, q_ik + _smallest_blend(clears) * (q_end - q_ik))
-                    moved = True
-                    break
+                    k.set_fingers(trial, q_ik + _smallest_blend(clears) * (q_end - q_ik))
+                    moves.append(trial.copy())
             home = None if home_wrist is None else home_wrist[side]
-            if not moved and home is not None and np.abs(qpos[k.wrist_q] - home).max() > 1e-9:
+            if home is not None and np.abs(qpos[k.wrist_q] - home).max() > 1e-9:
                 w0 = qpos[k.wrist_q].copy()  # back towards the mounted wrist, as little as needed
                 trial = qpos.copy()
                 trial[k.wrist_q] = home
@@ -94,26 +107,35 @@ def repair(m, d, qpos, kin, hand_of_geom, obj_geoms, config, obj_body: int = 0, 
                         trial[k.wrist_q] = w0 + b * (home - w0)
                         return geom_depth(trial) <= config.penetration_tol
 
-                    qpos[k.wrist_q] = w0 + _smallest_blend(clears) * (home - w0)
-                    moved = True
-            if not moved:  # move the wrist: along the contact normal, back from the palm, or up
-                R = wrist_rot(qpos[k.wrist_q[3:]])
-                palm_out = R[:, 1] * (1.0 if side == "left" else -1.0)
-                best = None
-                away = qpos[k.wrist_q[:3]] - d.xpos[obj_body]
-                away = away / max(np.linalg.norm(away), 1e-9)
-                for mult in (1.0, 2.0, 4.0, 8.0):  # the smallest move that clears it, else the best
-                    for direction in (normal, -palm_out, np.array([0.0, 0.0, 1.0]), away):
-                        trial = qpos.copy()
-                        trial[k.wrist_q[:3]] += direction * mult * (-dist + 0.0005)
-                        dd = geom_depth(trial)
-                        if best is None or dd < best[0]:
-                            best = (dd, trial)
-                    if best[0] <= config.penetration_tol:
-                        break
-                if best[0] < geom_depth(qpos) or not np.isfinite(geom_depth(qpos)):
-                    if np.isfinite(best[0]):
-                        qpos[:] = best[1]
+                    trial[k.wrist_q] = w0 + _smallest_blend(clears) * (home - w0)
+                    moves.append(trial.copy())
+            # the wrist moved out: along the contact normal, back from the palm, up or away from the
+            # object, the smallest multiple of the depth that clears it (else the move that leaves
+            # it shallowest, taken only when nothing clears)
+            R = wrist_rot(qpos[k.wrist_q[3:]])
+            palm_out = R[:, 1] * (1.0 if side == "left" else -1.0)
+            best = None
+            away = qpos[k.wrist_q[:3]] - d.xpos[obj_body]
+            away = away / max(np.linalg.norm(away), 1e-9)
+            for mult in (1.0, 2.0, 4.0, 8.0):
+                for direction in (normal, -palm_out, np.array([0.0, 0.0, 1.0]), away):
+                    trial = qpos.copy()
+                    trial[k.wrist_q[:3]] += direction * mult * (-dist + 0.0005)
+                    dd = geom_depth(trial)
+                    if best is None or dd < best[0]:
+                        best = (dd, trial)
+                if best[0] <= config.penetration_tol:
+                    moves.append(best[1])
+                    break
+            if moves:
+                tips0 = _tip_positions(m, d, qpos, k)
+                shift = [np.linalg.norm(_tip_positions(m, d, q, k) - tips0, axis=1).sum() for q in moves]
+                if min(shift) <= REPAIR_REACH * -dist:
+                    qpos[:] = moves[int(np.argmin(shift))]
+                    continue
+            if best[0] < geom_depth(qpos) or not np.isfinite(geom_depth(qpos)):
+                if np.isfinite(best[0]):
+                    qpos[:] = best[1]
         dep, pens = depth(m, d, qpos, hand_of_geom, obj_geoms, config.penetration_tol)
         if dep < best_depth:
             best_q, best_depth = qpos.copy(), dep
@@ -167,6 +189,13 @@ def repair_clip(scene, d, qpos, kin, wrist, fingers, obj_q, config, home=None):
                 qpos_all[t], dep = unsmoothed[t], d0
         pen_max = max(pen_max, dep)
     return qpos_all, pen_max, repaired
+
+
+def _tip_positions(m, d, qpos, k):
+    """(n_tips, 3) world positions of the fingertip sites of `k`'s hand at `qpos`."""
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    return np.array([d.site_xpos[site] for site, _ in k.tips]) if k.tips else np.zeros((0, 3))
 
 
 def _at(per_side, t):
