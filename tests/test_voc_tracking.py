@@ -10,13 +10,15 @@ from fold_warp.sim.voc import ObjectMassTable, VOCConfig, VOCCurriculum
 
 def _parked_env(obj, synth_root, nworld=4, steps=60):
     from fold_warp.data.clips import load_clip
-    from fold_warp.retarget import retarget
     from fold_warp.env import EnvConfig, FoldEnv
+    from fold_warp.retarget import RetargetConfig, retarget
     from fold_warp.sim.scene import build_scene
 
     clip = load_clip(f"{obj}-30-130-s01-use_01", synth_root)
     scene = build_scene("xhand", obj, n_anchors=16)
-    ref = retarget(scene, clip)
+    # the hands are parked, so any reference does: a quick one (no mounting fit, contact rows or repair)
+    ref = retarget(scene, clip, RetargetConfig(iters_first=10, iters=2, mount_fit_rounds=0, collision_weight=None,
+                                               repair_iters=0))
     # the hands collide: hands_away parks them above everything the object reaches (the notebook's lid
     # swept their home pose at 2.6 rad before)
     cur = VOCCurriculum(clip.demo.T, VOCConfig())  # the default (starting) gains, kp 80 / kv 5
