@@ -151,9 +151,10 @@ def _pass(scene, d, qpos, kin, wrist, obj_q, targets, config, frames, wrist_w=No
             prior = None if wrist_w is None else (wrist[side][t], wrist_w[side])
             # the first step starts from several postures (straight, a quarter and half curled, zero),
             # later steps from the previous solution, each with the wrist at the mounted human wrist
-            # plus `keep` x the previous step's correction; every `wrist_reset_every`-th step the previous posture also starts from the mounted
-            # wrist itself, so a correction the contact rows pushed into a local minimum (a finger
-            # held on the far side of a part) is not carried through the rest of the clip
+            # plus `keep` x the previous step's correction; every `wrist_reset_every`-th step the
+            # previous posture also starts from the mounted wrist itself, so a correction the contact
+            # rows pushed into a local minimum (a finger held on the far side of a part) is not
+            # carried through the rest of the clip
             starts = [(k.lo + f * (k.hi - k.lo), 0.0) for f in (0.0, 0.25, 0.5)] + [(np.clip(0, k.lo, k.hi), 0.0)] \
                 if i == 0 else [(drivers[side], 1.0)]
             if i > 0 and prior is not None and config.wrist_reset_every and i % config.wrist_reset_every == 0:

@@ -1,7 +1,7 @@
 """Penetration repair: MuJoCo's collision detection at the demo object pose; every hand geom more
 than `penetration_tol` inside the object or the table is pushed out (a finger opens or closes its
-own chain, or the wrist goes back towards the mounted wrist, whichever clears it with the least
-fingertip motion; else the wrist moves out), repeated until clear."""
+own chain, the wrist goes back towards the mounted wrist or moves out: whichever clears it with the
+least fingertip motion), repeated until clear."""
 
 from __future__ import annotations
 
