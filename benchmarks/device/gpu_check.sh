@@ -2,7 +2,7 @@
 # Runs on the GPU machine after ../shared/device/prepare-wheels' install.sh and `. /tmp/site/env.sh`:
 # the learning check (benchmarks/device/learning_check.py, configs/sweeps/learning_check.yaml) as a
 # detached process that goes on training between device calls while the machine is held.
-#   MODE=start bash benchmarks/device/gpu_check.sh   snapshot the tree to /tmp/src, start the check there
+#   MODE=start bash benchmarks/device/gpu_check.sh   snapshot the tree to $LC/src, start the check there
 #                                                    (setsid; log /tmp/lc/log), return at once
 #   MODE=wait W=540 bash benchmarks/device/gpu_check.sh   wait up to W s for it, then copy its JSON, plot,
 #                                                    log and run records (runs.tgz) to $OUT
@@ -15,13 +15,14 @@ export PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache
 mkdir -p "$OUT" "$lc" /tmp/warpcache
 case "${MODE:-start}" in
 start)
-  rm -rf /tmp/src && mkdir -p /tmp/src  # the run reads a snapshot: the next call re-sends the working tree
-  (cd "$src" && tar --exclude=./.devwheels --exclude=./.whl --exclude=./.git -cf - .) | (cd /tmp/src && tar -xf -)
-  cd /tmp/src || exit 1
+  snap="$lc/src"  # the run reads its own snapshot (the next call re-sends the working tree), so
+  rm -rf "$snap" && mkdir -p "$snap"  # two checks with different LC folders can run side by side
+  (cd "$src" && tar --exclude=./.devwheels --exclude=./.whl --exclude=./.git --exclude=./.venv -cf - .) | (cd "$snap" && tar -xf -)
+  cd "$snap" || exit 1
   [ -e fold_warp/kernels ] || ln -s ../kernels fold_warp/kernels
   [ -d .wcache_sm90 ] && cp -rn .wcache_sm90/* /tmp/warpcache/ 2>/dev/null
-  export PYTHONPATH="/tmp/src${PYTHONPATH:+:$PYTHONPATH}"
-  [ -d /tmp/demos/raw_seqs ] || python3 -m fold_warp.cli demo synth --out /tmp/demos > /dev/null
+  export PYTHONPATH="$snap${PYTHONPATH:+:$PYTHONPATH}"
+  [ -d /tmp/demos/raw_seqs ] || python3 -m fold_warp.cli demo synth --out /tmp/demos > /dev/null 2>&1
   ov=(); for kv in ${OVERRIDES:-}; do ov+=(--override "$kv"); done
   setsid nohup python3 benchmarks/device/learning_check.py --grid "${GRID:-configs/sweeps/learning_check.yaml}" \
     --root /tmp/demos --device cuda --split --run-root "$lc/runs" --out "$lc/learning_check.json" "${ov[@]}" \
@@ -30,7 +31,7 @@ start)
 wait)
   t0=$(date +%s)
   while [ ! -e "$lc/learning_check.json" ] && (( $(date +%s) - t0 < ${W:-540} )); do
-    pgrep -f learning_check.py > /dev/null || break; sleep 10; done
+    pgrep -f "$lc/learning_check.json" > /dev/null || break; sleep 10; done
   tail -25 "$lc/log"; ls "$lc"; tail -n 3 "$lc"/learning_check_*.log 2>/dev/null
   cp "$lc"/learning_check.json "$lc"/learning_check.png "$lc"/log "$OUT/" 2>/dev/null
   (cd "$lc/runs" 2>/dev/null && find . \( -name summary.json -o -name scalars.jsonl -o -name eval.json -o -name config.yaml \) \
