@@ -19,3 +19,19 @@ class SimulationError(FoldError):
 
 class DataError(FoldError):
     """A demonstration, clip or reference file is missing, mis-shaped, non-finite or in the wrong units."""
+
+
+class TrainError(FoldError):
+    """A training run cannot start or continue (missing inputs, incompatible checkpoint)."""
+
+
+class CheckpointError(TrainError):
+    """A checkpoint is missing, truncated or not a training checkpoint."""
+
+
+class RunLockedError(TrainError):
+    """Another process is writing the run folder."""
+
+
+class ConfigMismatchError(TrainError):
+    """A resume asked for settings that differ from the run's saved config.yaml."""

@@ -11,7 +11,7 @@ PIPELINE = ("imitator", "encoder", "residual")
 
 def parse_overrides(items) -> dict:
     """``key=value`` strings (e.g. ``ppo.lr=1e-4``) -> {key: value}; the preset parses the values."""
-    from fold_warp.rl.runner import TrainError
+    from fold_warp.errors import TrainError
 
     overrides = {}
     for kv in items:

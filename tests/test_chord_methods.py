@@ -46,7 +46,7 @@ def test_chord_rows_are_chords_control_without_an_imitator():
 
 def test_control_substeps_and_the_preset_timing_checks():
     from fold_warp.errors import SimulationError
-    from fold_warp.rl.checkpoint import TrainError
+    from fold_warp.errors import TrainError
     from fold_warp.sim.scene import TIMESTEP, control_substeps
 
     assert [control_substeps(hz) for hz in (60, 40, 30, 20, 120)] == [2, 3, 4, 6, 1]

@@ -270,7 +270,7 @@ def test_baseline_has_no_warm_start_unless_asked(stage1):
 
 def test_missing_encoder_is_an_error_naming_the_file(stage1, tmp_path):
     from fold_warp.rl import train
-    from fold_warp.rl.runner import TrainError
+    from fold_warp.errors import TrainError
 
     base, kw, TrainConfig = stage1
     cfg = TrainConfig(run_dir=str(tmp_path / "residual"), epochs=1, imitator_run=str(base / "imitator"),

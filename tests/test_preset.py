@@ -7,7 +7,8 @@ import pytest
 import torch
 import yaml
 
-from fold_warp.rl.checkpoint import TrainError, json_safe
+from fold_warp.errors import TrainError
+from fold_warp.rl.checkpoint import json_safe
 from fold_warp.rl.preset import Preset, apply_overrides, load_preset
 
 TASK = "ketchup-30-130-s01-use_01"
@@ -162,7 +163,7 @@ def test_a_run_recorded_before_the_typed_preset_resumes_with_equal_settings(late
     import shutil
 
     from fold_warp.rl import TrainConfig, train
-    from fold_warp.rl.checkpoint import ConfigMismatchError
+    from fold_warp.errors import ConfigMismatchError
 
     base, kw = latent32
     run = shutil.copytree(base / "imitator", tmp_path / "imitator")

@@ -412,7 +412,8 @@ def test_config_comparison_rules(tmp_path):
     the flag unless it is in RESUME_SAFE_KEYS; paths compare resolved."""
     import yaml
 
-    from fold_warp.rl.checkpoint import ConfigMismatchError, check_resume_config
+    from fold_warp.errors import ConfigMismatchError
+    from fold_warp.rl.checkpoint import check_resume_config
 
     saved = {"stage": "residual", "train": {"hand": "xhand", "seed": 0, "epochs": 10, "root": "demos"},
              "preset": {"ppo": {"lr": 3e-4, "hidden": [32, 32]}, "epochs": {"residual": 6}},
@@ -456,7 +457,8 @@ def test_a_preset_key_added_after_the_run_counts_as_its_default(tmp_path):
     defaults (it ran at them); a non-default value of such a key is still refused."""
     import yaml
 
-    from fold_warp.rl.checkpoint import PRESET_VERSION, ConfigMismatchError, check_resume_config
+    from fold_warp.errors import ConfigMismatchError
+    from fold_warp.rl.checkpoint import PRESET_VERSION, check_resume_config
     from fold_warp.rl.preset import Preset
     from fold_warp.rl.runner import _saved_preset
 

@@ -55,7 +55,7 @@ def _run_config(run: Path) -> dict:
 
     p = run / "config.yaml"
     if not p.exists():
-        from fold_warp.rl.checkpoint import TrainError
+        from fold_warp.errors import TrainError
 
         raise TrainError(f"{run}: not a training run (no config.yaml)")
     return yaml.safe_load(p.read_text())

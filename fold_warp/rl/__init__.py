@@ -13,7 +13,7 @@ def __getattr__(name):
 
         return getattr(runner, name)
     if name == "TrainError":
-        from fold_warp.rl.checkpoint import TrainError
+        from fold_warp.errors import TrainError
 
         return TrainError
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

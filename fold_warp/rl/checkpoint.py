@@ -36,24 +36,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fold_warp.errors import FoldError
+from fold_warp.errors import CheckpointError, ConfigMismatchError, RunLockedError, TrainError
 from fold_warp.rl import distributed as D
-
-
-class TrainError(FoldError):
-    """A training run cannot start or continue (missing inputs, incompatible checkpoint)."""
-
-
-class CheckpointError(TrainError):
-    """A checkpoint is missing, truncated or not a training checkpoint."""
-
-
-class RunLockedError(TrainError):
-    """Another process is writing the run folder."""
-
-
-class ConfigMismatchError(TrainError):
-    """A resume asked for settings that differ from the run's saved config.yaml."""
 
 
 LOCK_NAME = ".lock"

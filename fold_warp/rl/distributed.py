@@ -14,6 +14,8 @@ import os
 import torch
 import torch.distributed as dist
 
+from fold_warp.errors import TrainError
+
 
 def enabled() -> bool:
     return dist.is_available() and dist.is_initialized()
@@ -36,8 +38,6 @@ def init(device: str | None = None) -> str:
     if enabled():
         return _device(device)
     if "RANK" not in os.environ or "WORLD_SIZE" not in os.environ:
-        from fold_warp.rl.checkpoint import TrainError
-
         raise TrainError("--distributed needs torchrun (RANK/WORLD_SIZE unset): torchrun --nproc-per-node K fold-warp train ...")
     dev = _device(device)
     dist.init_process_group("nccl" if dev.startswith("cuda") else "gloo")
@@ -88,7 +88,5 @@ def agree(err, device):
     flag = torch.tensor([0.0 if err is None else 1.0], device=device if str(device).startswith("cuda") else "cpu")
     all_reduce_sum(flag)
     if err is None and float(flag.item()) > 0:
-        from fold_warp.rl.checkpoint import TrainError
-
         return TrainError("another process of this distributed run could not start (it printed why)")
     return err

@@ -28,9 +28,10 @@ from dataclasses import field as dc_field
 from pathlib import Path
 
 from fold_warp.env import LATENT_DIM, EnvConfig
+from fold_warp.errors import TrainError
 from fold_warp.field.force_field import FieldConfig
 from fold_warp.paths import configs_dir
-from fold_warp.rl.checkpoint import TrainError, read_yaml
+from fold_warp.rl.checkpoint import read_yaml
 from fold_warp.rl.ppo import PPOConfig
 from fold_warp.rl.stages import STAGES, budget_keys
 from fold_warp.sim.voc import VOCConfig

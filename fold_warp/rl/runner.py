@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fold_warp.errors import TrainError
 from fold_warp.rl import checkpoint as C
 from fold_warp.rl import distributed as D
-from fold_warp.rl.checkpoint import TrainError
 from fold_warp.rl.epoch import EpochRecord, ZeroAssistanceProbe, collect, epoch_scalars, update_norm, window_mean
 from fold_warp.rl.ppo import PPO, ActorCritic, Rollout
 from fold_warp.rl.preset import Preset

@@ -140,7 +140,7 @@ METHODS = {s.method: s for s in _ROWS if s.method}
 def get_stage(name: str) -> Stage:
     """The row of stage `name`; an unknown name is a TrainError listing the stages."""
     if name not in STAGES:
-        from fold_warp.rl.checkpoint import TrainError
+        from fold_warp.errors import TrainError
 
         raise TrainError(f"stage {name!r}: expected one of {', '.join(STAGES)}")
     return STAGES[name]

@@ -16,8 +16,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from fold_warp.errors import TrainError
 from fold_warp.rl.preset import Preset
-from fold_warp.rl.runner import TrainConfig, TrainError, train
+from fold_warp.rl.runner import TrainConfig, train
 from fold_warp.rl.stages import METHODS, STAGES
 
 
