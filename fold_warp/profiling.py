@@ -128,8 +128,10 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
     import warp as wp
 
     from fold_warp.field.encoder import FieldEncoder, field_latent_fn
+    from fold_warp.rl.modules import ActorCritic
     from fold_warp.rl.policies import ResidualPolicy
-    from fold_warp.rl.ppo import PPO, ActorCritic, PPOConfig, Rollout
+    from fold_warp.rl.ppo import PPO, PPOConfig
+    from fold_warp.rl.storage import Rollout
     from fold_warp.sim.batch import resolve_device
     from fold_warp.env import EnvConfig, FoldEnv
 

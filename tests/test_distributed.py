@@ -38,7 +38,9 @@ def _rollout_data(n_envs=8, H=16, obs_dim=6, act_dim=2):
 
 
 def _update(data, lo, hi, norm_batches=True):
-    from fold_warp.rl.ppo import PPO, ActorCritic, PPOConfig, Rollout
+    from fold_warp.rl.modules import ActorCritic
+    from fold_warp.rl.ppo import PPO, PPOConfig
+    from fold_warp.rl.storage import Rollout
 
     torch.manual_seed(1)
     H, _, od = data["obs"].shape

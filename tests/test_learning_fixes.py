@@ -10,8 +10,10 @@ import torch
 
 from fold_warp.env.config import EnvConfig
 from fold_warp.env.terminations import Terminations
+from fold_warp.rl.modules import ActorCritic
 from fold_warp.rl.policies import ResidualPolicy
-from fold_warp.rl.ppo import PPO, ActorCritic, PPOConfig, Rollout
+from fold_warp.rl.ppo import PPO, PPOConfig
+from fold_warp.rl.storage import Rollout
 
 
 # ------------------------------------------------------------------ 1. the imitator's view

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from fold_warp.rl.ppo import PPO, ActorCritic, PPOConfig, Rollout
+from fold_warp.rl.modules import ActorCritic
+from fold_warp.rl.ppo import PPO, PPOConfig
+from fold_warp.rl.storage import Rollout
 from fold_warp.sim import rewards as R
 from fold_warp.sim.voc import VOCCurriculum
 

@@ -7,7 +7,9 @@ import pytest
 import torch
 
 from fold_warp.rl.policies import ResidualPolicy
-from fold_warp.rl.ppo import PPO, ActorCritic, PPOConfig, Rollout
+from fold_warp.rl.modules import ActorCritic
+from fold_warp.rl.ppo import PPO, PPOConfig
+from fold_warp.rl.storage import Rollout
 
 
 class PointMassReach:

@@ -21,7 +21,9 @@ import numpy as np
 import torch
 
 from fold_warp.rl.checkpoint import atomic_save, rng_state, set_rng_state
-from fold_warp.rl.ppo import PPO, ActorCritic, PPOConfig, Rollout
+from fold_warp.rl.modules import ActorCritic
+from fold_warp.rl.ppo import PPO, PPOConfig
+from fold_warp.rl.storage import Rollout
 
 
 def _draws(device) -> list:

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from fold_warp.rl.ppo import mlp
+from fold_warp.nets import mlp
 
 
 class FieldEncoder(nn.Module):

@@ -661,7 +661,7 @@ def save_policy(policy, path, stage: str, obs_dim: int, act_dim: int, hidden) ->
 
 def load_policy(path, device="cpu"):
     """An ActorCritic policy file (an imitator's or a baseline's policy.pt)."""
-    from fold_warp.rl.ppo import ActorCritic
+    from fold_warp.rl.modules import ActorCritic
 
     path = Path(path)
     if not path.exists():
@@ -676,8 +676,8 @@ def load_run_policy(run_dir, device="cpu"):
     """The selected policy of a run (best.pt after the VOC reached zero, else policy.pt), in eval mode,
     and its file."""
     from fold_warp.env import LATENT_DIM
+    from fold_warp.rl.modules import ActorCritic
     from fold_warp.rl.policies import ResidualPolicy
-    from fold_warp.rl.ppo import ActorCritic
 
     run = Path(run_dir)
     path = run / "checkpoints" / "best.pt"

@@ -19,48 +19,43 @@ import torch
 from torch import nn
 
 from fold_warp.env import LATENT_DIM
-from fold_warp.rl.ppo import ActorCritic, RunningNorm, ValueNorm, mlp
+from fold_warp.rl.modules import ActorCritic
 
 
-class ResidualPolicy(nn.Module):
+class ResidualPolicy(ActorCritic):
     """Frozen imitator + residual actor on (native obs, field latent); its own critic and log-std.
 
     Observations are the residual environment's: the native observation, the latent (`latent_dim`
     columns) and, with `imitator_view`, the imitator's view of the native part (``env.observations``);
     the imitator reads that view (else the native part), the residual the native part and, with
-    `use_latent`, the latent."""
+    `use_latent`, the latent. An ``ActorCritic`` over those inputs (its normaliser, actor, critic,
+    log-std, distribution, value and act) whose mean is the imitator's clipped mean plus `scale` x the
+    actor's, and whose standard deviation is `scale` x exp(log_std)."""
 
     def __init__(self, imitator: ActorCritic, obs_dim: int, act_dim: int, latent_dim: int = LATENT_DIM,
                  scale: float = 0.1, hidden=(512, 256, 128), init_log_std: float = 0.0, use_latent: bool = True,
                  imitator_view: bool = False):
-        super().__init__()
-        self.imitator = imitator
-        for p in self.imitator.parameters():
+        for p in imitator.parameters():
             p.requires_grad_(False)
-        self.imitator.norm.frozen = True
-        self.latent_dim, self.scale, self.use_latent = latent_dim, scale, use_latent
-        self.imitator_view = bool(imitator_view)
-        self.native_dim = int(imitator.norm.mean.shape[0])
-        expected = self.native_dim * (2 if self.imitator_view else 1) + latent_dim
+        imitator.norm.frozen = True
+        native_dim = int(imitator.norm.mean.shape[0])
+        expected = native_dim * (2 if imitator_view else 1) + latent_dim
         if obs_dim != expected:
             raise ValueError(f"residual policy: {obs_dim} observations, expected {expected} (native "
-                             f"{self.native_dim} + latent {latent_dim}" + (" + the imitator's view" if imitator_view
-                                                                            else "") + ")")
-        in_dim = self.native_dim + (latent_dim if use_latent else 0)
-        self.norm = RunningNorm(in_dim)
-        self.actor = mlp(in_dim, hidden, act_dim)
+                             f"{native_dim} + latent {latent_dim}" + (" + the imitator's view" if imitator_view
+                                                                       else "") + ")")
+        in_dim = native_dim + (latent_dim if use_latent else 0)
+        super().__init__(in_dim, act_dim, hidden, init_log_std)  # log_std: of the residual, before s
         nn.init.zeros_(self.actor[-1].weight)
         nn.init.zeros_(self.actor[-1].bias)
-        self.critic = mlp(in_dim, hidden, 1)
-        self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))  # of the residual, before s
-        self.value_norm = ValueNorm()
+        self.imitator = imitator
+        self.latent_dim, self.scale, self.use_latent = latent_dim, scale, use_latent
+        self.imitator_view = bool(imitator_view)
+        self.native_dim = native_dim
 
     @property
     def obs_dim(self) -> int:
         return self.native_dim * (2 if self.imitator_view else 1) + self.latent_dim
-
-    def update_norm(self, obs):
-        self.norm.update(self._inputs(obs))
 
     def _inputs(self, obs):
         return obs[:, :self.native_dim + (self.latent_dim if self.use_latent else 0)]
@@ -74,19 +69,7 @@ class ResidualPolicy(nn.Module):
         return torch.clamp(self.imitator.mean_action(self.imitator_obs(obs)), -1.0, 1.0)
 
     def mean_action(self, obs):
-        return self.base_action(obs) + self.scale * self.actor(self.norm(self._inputs(obs)))
+        return self.base_action(obs) + self.scale * super().mean_action(obs)
 
-    def dist(self, obs):
-        return torch.distributions.Normal(self.mean_action(obs), self.scale * self.log_std.exp())
-
-    def value_normalised(self, obs):
-        return self.critic(self.norm(self._inputs(obs))).squeeze(-1)
-
-    def value(self, obs):
-        return self.value_norm.denormalise(self.value_normalised(obs))
-
-    @torch.no_grad()
-    def act(self, obs, deterministic: bool = False):
-        if deterministic:
-            return self.mean_action(obs)
-        return self.dist(obs).sample()
+    def action_std(self):
+        return self.scale * super().action_std()

@@ -1,7 +1,8 @@
 """The smallest correct PPO for FoLD (clipped surrogate, clipped value loss, GAE, global grad-norm
-clipping, Gaussian policy with state-independent log-std), batched over environments on one device.
-
-Observation normalisation lives with the policy (``RunningNorm``) and is saved with it.
+clipping, Gaussian policy with state-independent log-std), batched over environments on one device:
+its settings (``PPOConfig``) and its update (``PPO``). The networks are ``rl.modules``' (observation
+normalisation lives with the policy, ``RunningNorm``, and is saved with it), the rollout storage
+``rl.storage.Rollout``.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import torch
 from torch import nn
 
 from fold_warp.rl import distributed as D
+from fold_warp.rl.modules import ActorCritic
+from fold_warp.rl.storage import Rollout
 
 
 @dataclass
@@ -41,129 +44,6 @@ class PPOConfig:
 
     def to_dict(self):
         return asdict(self)
-
-
-class RunningNorm(nn.Module):
-    """Running mean/variance of observations (Chan's parallel update), clipped normalised output."""
-
-    def __init__(self, dim: int, clip: float = 10.0):
-        super().__init__()
-        self.register_buffer("mean", torch.zeros(dim))
-        self.register_buffer("var", torch.ones(dim))
-        self.register_buffer("count", torch.tensor(1e-4))
-        self.clip = clip
-        self.frozen = False
-
-    @torch.no_grad()
-    def update(self, x):
-        if self.frozen:
-            return
-        if D.enabled():  # the global batch's moments over every rank's worlds (two passes: exact)
-            n = D.all_reduce_sum(torch.tensor(float(x.shape[0]), device=x.device)).item()
-            b_mean = D.all_reduce_sum(x.sum(0)) / n
-            b_var = D.all_reduce_sum(((x - b_mean) ** 2).sum(0)) / n
-        else:
-            b_mean, b_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
-        delta = b_mean - self.mean
-        tot = self.count + n
-        self.mean += delta * n / tot
-        self.var = (self.var * self.count + b_var * n + delta ** 2 * self.count * n / tot) / tot
-        self.count = tot
-
-    def forward(self, x):
-        return torch.clamp((x - self.mean) / torch.sqrt(self.var + 1e-8), -self.clip, self.clip)
-
-
-def mlp(inp: int, hidden, out: int, act=nn.ELU) -> nn.Sequential:
-    layers, d = [], inp
-    for h in hidden:
-        layers += [nn.Linear(d, h), act()]
-        d = h
-    layers.append(nn.Linear(d, out))
-    return nn.Sequential(*layers)
-
-
-class ActorCritic(nn.Module):
-    """Gaussian actor and value critic over normalised observations."""
-
-    def __init__(self, obs_dim: int, act_dim: int, hidden=(512, 256, 128), init_log_std: float = -1.0):
-        super().__init__()
-        self.norm = RunningNorm(obs_dim)
-        self.actor = mlp(obs_dim, hidden, act_dim)
-        self.critic = mlp(obs_dim, hidden, 1)
-        self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
-        self.value_norm = ValueNorm()
-
-    def update_norm(self, obs):
-        self.norm.update(obs)
-
-    def mean_action(self, obs):
-        return self.actor(self.norm(obs))
-
-    def dist(self, obs):
-        return torch.distributions.Normal(self.mean_action(obs), self.log_std.exp())
-
-    def value_normalised(self, obs):
-        return self.critic(self.norm(obs)).squeeze(-1)
-
-    def value(self, obs):
-        return self.value_norm.denormalise(self.value_normalised(obs))
-
-    @torch.no_grad()
-    def act(self, obs, deterministic: bool = False):
-        if deterministic:
-            return self.mean_action(obs)
-        return self.dist(obs).sample()
-
-
-class ValueNorm(nn.Module):
-    """Running mean / std of the returns (rl_games' ``normalize_value``): the critic predicts
-    (R - mean) / std. Identity until `update` is called, so a policy trained without it is unchanged."""
-
-    def __init__(self):
-        super().__init__()
-        self.stats = RunningNorm(1, clip=float("inf"))
-
-    @property
-    def std(self):
-        return torch.sqrt(self.stats.var + 1e-8)
-
-    def update(self, returns):
-        self.stats.update(returns.reshape(-1, 1))
-
-    def normalise(self, x):
-        return (x - self.stats.mean) / self.std
-
-    def denormalise(self, x):
-        return x * self.std + self.stats.mean
-
-
-class Rollout:
-    """Fixed-size rollout storage (horizon x num_envs) with GAE."""
-
-    def __init__(self, horizon: int, n: int, obs_dim: int, act_dim: int, device):
-        z = lambda *s: torch.zeros(*s, device=device)  # noqa: E731
-        self.obs, self.act = z(horizon, n, obs_dim), z(horizon, n, act_dim)
-        self.logp, self.val, self.rew, self.done = z(horizon, n), z(horizon, n), z(horizon, n), z(horizon, n)
-        self.ret, self.adv = z(horizon, n), z(horizon, n)
-        self.k = 0
-
-    def add(self, obs, act, logp, val, rew, done):
-        k = self.k
-        self.obs[k], self.act[k], self.logp[k], self.val[k] = obs, act, logp, val
-        self.rew[k], self.done[k] = rew, done.float()
-        self.k += 1
-
-    def compute_gae(self, last_val, gamma: float, lam: float):
-        gae = torch.zeros_like(last_val)
-        H = self.k
-        for t in reversed(range(H)):
-            nxt = last_val if t == H - 1 else self.val[t + 1]
-            nonterm = 1.0 - self.done[t]
-            delta = self.rew[t] + gamma * nxt * nonterm - self.val[t]
-            gae = delta + gamma * lam * nonterm * gae
-            self.adv[t] = gae
-        self.ret[:H] = self.adv[:H] + self.val[:H]
 
 
 class PPO:

@@ -26,9 +26,11 @@ from fold_warp.errors import TrainError
 from fold_warp.rl import checkpoint as C
 from fold_warp.rl import distributed as D
 from fold_warp.rl.epoch import EpochRecord, ZeroAssistanceProbe, collect, epoch_scalars, update_norm, window_mean
-from fold_warp.rl.ppo import PPO, ActorCritic, Rollout
+from fold_warp.rl.modules import ActorCritic
+from fold_warp.rl.ppo import PPO
 from fold_warp.rl.preset import Preset
 from fold_warp.rl.stages import STAGES, Stage, get_stage
+from fold_warp.rl.storage import Rollout
 
 
 @dataclass

@@ -1,0 +1,108 @@
+"""The policy network modules: observation normalisation (``RunningNorm``, saved with the policy),
+the critic's return normalisation (``ValueNorm``) and the Gaussian actor-critic (``ActorCritic``,
+state-independent log-std), which ``rl.policies.ResidualPolicy`` extends."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from fold_warp.nets import mlp
+from fold_warp.rl import distributed as D
+
+
+class RunningNorm(nn.Module):
+    """Running mean/variance of observations (Chan's parallel update), clipped normalised output."""
+
+    def __init__(self, dim: int, clip: float = 10.0):
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("var", torch.ones(dim))
+        self.register_buffer("count", torch.tensor(1e-4))
+        self.clip = clip
+        self.frozen = False
+
+    @torch.no_grad()
+    def update(self, x):
+        if self.frozen:
+            return
+        if D.enabled():  # the global batch's moments over every rank's worlds (two passes: exact)
+            n = D.all_reduce_sum(torch.tensor(float(x.shape[0]), device=x.device)).item()
+            b_mean = D.all_reduce_sum(x.sum(0)) / n
+            b_var = D.all_reduce_sum(((x - b_mean) ** 2).sum(0)) / n
+        else:
+            b_mean, b_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+        delta = b_mean - self.mean
+        tot = self.count + n
+        self.mean += delta * n / tot
+        self.var = (self.var * self.count + b_var * n + delta ** 2 * self.count * n / tot) / tot
+        self.count = tot
+
+    def forward(self, x):
+        return torch.clamp((x - self.mean) / torch.sqrt(self.var + 1e-8), -self.clip, self.clip)
+
+
+class ActorCritic(nn.Module):
+    """Gaussian actor and value critic over normalised observations.
+
+    A subclass changes what the networks read (``_inputs``: here the whole observation), the action
+    mean (``mean_action``) or the standard deviation (``action_std``); the distribution, the value
+    and the action follow from them (``rl.policies.ResidualPolicy``)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden=(512, 256, 128), init_log_std: float = -1.0):
+        super().__init__()
+        self.norm = RunningNorm(obs_dim)
+        self.actor = mlp(obs_dim, hidden, act_dim)
+        self.critic = mlp(obs_dim, hidden, 1)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
+        self.value_norm = ValueNorm()
+
+    def _inputs(self, obs):
+        """The columns of `obs` the normaliser, the actor and the critic read."""
+        return obs
+
+    def update_norm(self, obs):
+        self.norm.update(self._inputs(obs))
+
+    def mean_action(self, obs):
+        return self.actor(self.norm(self._inputs(obs)))
+
+    def action_std(self):
+        return self.log_std.exp()
+
+    def dist(self, obs):
+        return torch.distributions.Normal(self.mean_action(obs), self.action_std())
+
+    def value_normalised(self, obs):
+        return self.critic(self.norm(self._inputs(obs))).squeeze(-1)
+
+    def value(self, obs):
+        return self.value_norm.denormalise(self.value_normalised(obs))
+
+    @torch.no_grad()
+    def act(self, obs, deterministic: bool = False):
+        if deterministic:
+            return self.mean_action(obs)
+        return self.dist(obs).sample()
+
+
+class ValueNorm(nn.Module):
+    """Running mean / std of the returns (rl_games' ``normalize_value``): the critic predicts
+    (R - mean) / std. Identity until `update` is called, so a policy trained without it is unchanged."""
+
+    def __init__(self):
+        super().__init__()
+        self.stats = RunningNorm(1, clip=float("inf"))
+
+    @property
+    def std(self):
+        return torch.sqrt(self.stats.var + 1e-8)
+
+    def update(self, returns):
+        self.stats.update(returns.reshape(-1, 1))
+
+    def normalise(self, x):
+        return (x - self.stats.mean) / self.std
+
+    def denormalise(self, x):
+        return x * self.std + self.stats.mean
