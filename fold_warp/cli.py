@@ -437,7 +437,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "readable checkpoints/epoch_*.pt (without it that is an error)")
     tr.add_argument("--override-config", action="store_true",
                     help="with --resume: allow the epoch budget to differ from the saved config.yaml (the keys "
-                         "in fold_warp.rl.checkpoint.RESUME_SAFE_KEYS); other settings never change on resume")
+                         "in fold_warp.rl.run_folder.RESUME_SAFE_KEYS); other settings never change on resume")
     tr.add_argument("--device", default=None)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--json", action="store_true", help="no progress bar; print the summary as JSON")

@@ -32,7 +32,7 @@ def train_stages(stage: str, run_dir, *, resume: bool = False, from_last_good: b
     pipeline with `resume` skips finished stages (`train` returns their summary after checking their
     settings), resumes interrupted ones and starts never-begun ones, and says which on stderr.
     `distributed` applies to the PPO stages (the encoder trains in one process)."""
-    from fold_warp.rl.checkpoint import run_status
+    from fold_warp.rl.run_folder import run_status
     from fold_warp.rl.runner import TrainConfig, train
 
     pipeline = stage == "pipeline"

@@ -143,7 +143,7 @@ def test_resumed_run_equals_an_uninterrupted_run(tiny_train):
     train("imitator", a, progress=False)
     b = TrainConfig(run_dir=str(base / "b"), epochs=2, **kw)
     train("imitator", b, progress=False)
-    b.epochs = 3  # a larger budget on resume: allowed with override_config (checkpoint.RESUME_SAFE_KEYS)
+    b.epochs = 3  # a larger budget on resume: allowed with override_config (run_folder.RESUME_SAFE_KEYS)
     s = train("imitator", b, resume=True, progress=False, override_config=True)
     assert s["epochs"] == 3
     pa = torch.load(base / "a" / "checkpoints" / "policy.pt", weights_only=False)["policy"]

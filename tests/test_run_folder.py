@@ -118,7 +118,7 @@ def test_resumed_record_equals_uninterrupted(base, ref_run, monkeypatch, capsys)
     """Killed after logging epoch 3 (the checkpoint is epoch 2, best.pt may be newer): the resume trims
     scalars.jsonl to the checkpoint, puts back the reward window, the selection state and the best.pt
     of epoch 2, and ends with ref_run's record."""
-    from fold_warp.rl.checkpoint import Logger
+    from fold_warp.rl.logger import Logger
 
     run = base / "killed"
     log = Logger.log
@@ -223,10 +223,10 @@ def test_resume_without_a_checkpoint_is_an_error_that_writes_nothing(base, ref_r
 
 # ------------------------------------------------------------------ item 2: one writer per folder
 def test_a_second_writer_is_refused_and_a_killed_holder_is_reported(base, ref_run, capsys):
-    from fold_warp.rl.checkpoint import RunLock
+    from fold_warp.rl.run_folder import RunLock
 
     run = _copy(ref_run, base / "locked")
-    code = ("import sys, time; from fold_warp.rl.checkpoint import RunLock; RunLock(sys.argv[1]).acquire(); "
+    code = ("import sys, time; from fold_warp.rl.run_folder import RunLock; RunLock(sys.argv[1]).acquire(); "
             "print('locked', flush=True); time.sleep(120)")
     holder = subprocess.Popen([sys.executable, "-c", code, str(run)], stdout=subprocess.PIPE, text=True)
     try:
@@ -337,8 +337,8 @@ def test_train_on_a_missing_gpu_fails_before_any_work(base, capsys):
 
 # ------------------------------------------------------------------ strict JSON records
 def test_summary_and_scalars_are_strict_json(tmp_path):
-    from fold_warp.rl.checkpoint import trim_scalars, write_json
-    from fold_warp.rl.checkpoint import Logger
+    from fold_warp.rl.checkpoint import write_json
+    from fold_warp.rl.logger import Logger, trim_scalars
 
     out = write_json(tmp_path / "s.json", {"a": float("nan"), "b": [float("inf"), 1.5], "c": {"d": -math.inf}})
     assert out == {"a": None, "b": [None, 1.5], "c": {"d": None}}
@@ -413,7 +413,7 @@ def test_config_comparison_rules(tmp_path):
     import yaml
 
     from fold_warp.errors import ConfigMismatchError
-    from fold_warp.rl.checkpoint import check_resume_config
+    from fold_warp.rl.run_folder import check_resume_config
 
     saved = {"stage": "residual", "train": {"hand": "xhand", "seed": 0, "epochs": 10, "root": "demos"},
              "preset": {"ppo": {"lr": 3e-4, "hidden": [32, 32]}, "epochs": {"residual": 6}},
@@ -458,7 +458,7 @@ def test_a_preset_key_added_after_the_run_counts_as_its_default(tmp_path):
     import yaml
 
     from fold_warp.errors import ConfigMismatchError
-    from fold_warp.rl.checkpoint import PRESET_VERSION, check_resume_config
+    from fold_warp.rl.run_folder import PRESET_VERSION, check_resume_config
     from fold_warp.rl.preset import Preset
     from fold_warp.rl.runner import _saved_preset
 

@@ -5,7 +5,7 @@ The stages are the rows of ``rl.stages.STAGES`` (``imitator``: stage 1 PPO, obje
 residual policy on the field latent, VOC curriculum; ``baseline``: DexMachina, one full policy, VOC
 curriculum, DexMachina rewards; the ablations ``residual-novoc`` / ``residual-nofield``). Their
 settings are the typed preset (``rl.preset.Preset``), the run folder (``config.yaml``,
-``checkpoints/``, ``scalars.jsonl``, ``summary.json``, the resume checks) is ``rl.checkpoint``'s, an
+``checkpoints/``, ``scalars.jsonl``, ``summary.json``, the resume checks) is ``rl.run_folder``'s, an
 epoch's rollout, record and scalars are ``rl.epoch``'s; this module builds a stage's environment and
 policy and runs the loop.
 ``resume=True`` continues a run exactly (policy, optimiser, normaliser, curriculum, environment and
@@ -25,6 +25,8 @@ import torch
 from fold_warp.errors import TrainError
 from fold_warp.rl import checkpoint as C
 from fold_warp.rl import distributed as D
+from fold_warp.rl import run_folder as RF
+from fold_warp.rl.logger import Logger
 from fold_warp.rl.epoch import EpochRecord, ZeroAssistanceProbe, collect, epoch_scalars, update_norm, window_mean
 from fold_warp.rl.modules import ActorCritic
 from fold_warp.rl.ppo import PPO
@@ -178,11 +180,11 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
     A fresh start needs a folder without a run in it (a failed start removes what it wrote). A
     resume needs a checkpoint, and compares the saved config.yaml with this call's settings before
     it writes anything: a difference is an error naming the keys, unless `override_config` and only
-    the epoch budget changed (``checkpoint.RESUME_SAFE_KEYS``). The resumed run's record (scalars,
+    the epoch budget changed (``run_folder.RESUME_SAFE_KEYS``). The resumed run's record (scalars,
     selection state, best.pt, summary) is the one an uninterrupted run would have. A resume of a
     finished run with unchanged settings returns its summary and trains nothing. An unreadable
     latest.pt is an error unless `from_last_good` (then the newest readable epoch_*.pt). One
-    process writes a run folder at a time (``checkpoint.RunLock``).
+    process writes a run folder at a time (``run_folder.RunLock``).
     """
     import sys
 
@@ -196,15 +198,15 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
     lock, err, ck, changes, finished = None, None, None, {}, None
     try:  # checks only: nothing is written before every rank passed them
         preset = Preset.load(config.preset, config.overrides)
-        cfg_dump = C.config_dump(stage, asdict(config), preset.to_dict(), device_type)
+        cfg_dump = RF.config_dump(stage, asdict(config), preset.to_dict(), device_type)
         if main:
-            lock = C.RunLock(run).acquire()
+            lock = RF.RunLock(run).acquire()
         if resume:
-            ck, changes, finished = C.check_resume(
+            ck, changes, finished = RF.check_resume(
                 run, stage, cfg_dump, checkpoints=st.trainer == "ppo", from_last_good=from_last_good,
                 override=override_config, train_defaults=asdict(TrainConfig()), preset_upgrade=_saved_preset)
-        elif C.holds_run(run):
-            raise TrainError(f"{run} already holds a run ({', '.join(C.holds_run(run))}); pass --resume to continue "
+        elif RF.holds_run(run):
+            raise TrainError(f"{run} already holds a run ({', '.join(RF.holds_run(run))}); pass --resume to continue "
                              f"it or choose another --run-dir")
     except Exception as e:  # noqa: BLE001 - every rank must hear of it (D.agree)
         err = e
@@ -212,14 +214,14 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
         if lock is not None:
             lock.release(remove=lock.created)
             if created:
-                C.remove_empty_dir(run)
+                RF.remove_empty_dir(run)
         raise
     err = D.agree(err, config.device)
     if err is not None:
         if lock is not None:
             lock.release(remove=lock.created)
             if created:
-                C.remove_empty_dir(run)
+                RF.remove_empty_dir(run)
         raise err
     cleaned = False
     try:
@@ -227,11 +229,11 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
             print(f"{stage}: {run} finished ({finished.get('epochs')} epochs): nothing to do", file=sys.stderr)
         elif main and ck is not None:
             print(f"{stage}: resuming {run} from {Path(ck['_path']).name} (epoch {ck['epoch']})", file=sys.stderr)
-            C.prepare_resume(run, ck, changes, cfg_dump)
+            RF.prepare_resume(run, ck, changes, cfg_dump)
         elif main:
             if st.trainer == "ppo":
                 (run / "checkpoints").mkdir(parents=True, exist_ok=True)
-            C.write_config(run, cfg_dump)
+            RF.write_config(run, cfg_dump)
         D.barrier()  # rank 0 has prepared the folder
         if finished is not None:
             return finished
@@ -243,13 +245,13 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
         return _train_ppo(st, config, preset, run, resume, progress, ck=ck)
     except BaseException:
         if main and not resume:
-            cleaned = C.clean_failed_start(run)
+            cleaned = RF.clean_failed_start(run)
         raise
     finally:
         if lock is not None:
             lock.release(remove=cleaned)
             if cleaned and created:
-                C.remove_empty_dir(run)
+                RF.remove_empty_dir(run)
 
 
 def _train_encoder(config, preset: Preset, run, progress):
@@ -268,7 +270,7 @@ def _train_encoder(config, preset: Preset, run, progress):
     model, hist = train_encoder(ds, epochs, e.batch, e.lr, e.beta_w, e.beta_d, dev, config.seed, preset.latent_dim,
                                 progress)
     C.save_encoder(model, run / "encoder.pt")
-    log = C.Logger(run)
+    log = Logger(run)
     for i, h in enumerate(hist):
         log.log(i, {"encoder/loss": h})
     log.close()
@@ -325,7 +327,7 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
 
     off = D.rank() * env.nworld
     budget = _budget(st, preset, clip, config)
-    log = C.Logger(run, purge_step=epoch0 if ck is not None else None)
+    log = Logger(run, purge_step=epoch0 if ck is not None else None)
     buf = Rollout(ppo_cfg.horizon, env.nworld, obs_dim, act_dim, dev)
     probe = ZeroAssistanceProbe(st, env, preset, preset.eval_every) if preset.eval_every > 0 and D.is_main() else None
     it = range(epoch0, budget)
