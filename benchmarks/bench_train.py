@@ -41,7 +41,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from fold_warp.profiling import _device_name, profile_train
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
     from fold_warp.sim.batch import resolve_device
 
     device = resolve_device(args.device)

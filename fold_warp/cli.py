@@ -169,7 +169,7 @@ def cmd_env_check(args):
 
 def cmd_train(args):
     from fold_warp.data.source import check_format
-    from fold_warp.pipeline import parse_overrides, train_stages
+    from fold_warp.train.pipeline import parse_overrides, train_stages
 
     check_format(args.format, args.root, args.task)
     res = train_stages(args.stage, args.run_dir, resume=args.resume, from_last_good=args.resume_from_last_good,
@@ -301,7 +301,7 @@ def cmd_profile_train(args):
 
 def cmd_sweep(args):
     from fold_warp.data.source import check_format
-    from fold_warp.rl.sweep import sweep
+    from fold_warp.train.sweep import sweep
 
     check_format(args.format, args.root)
     gpus = args.gpus.split(",") if args.gpus else None

@@ -13,7 +13,7 @@ import numpy as np
 
 from fold_warp.console import format_fields
 from fold_warp.errors import FoldError
-from fold_warp.pipeline import PIPELINE
+from fold_warp.train.pipeline import PIPELINE
 
 DEFAULT_TASK = "box-30-230-s01-use_01"
 
@@ -44,7 +44,7 @@ def train_or_reuse(stage: str, cfg, train=None) -> dict:
     if (run / "checkpoints" / "latest.pt").exists() or (run / "config.yaml").exists():
         shutil.rmtree(run)
     if train is None:
-        from fold_warp.rl import train
+        from fold_warp.train import train
     return train(stage, cfg, progress=False)
 
 

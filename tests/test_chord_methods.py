@@ -125,12 +125,13 @@ def test_the_chord_preset_reaches_the_environment(synth_root, tmp_path):
     import torch
 
     from fold_warp.rl import TrainConfig
-    from fold_warp.rl.runner import _make_env, _setup
+    from fold_warp.rl.setup import setup_run
+    from fold_warp.train.runner import _make_env
 
     preset = Preset.load("chord", {"ppo.num_envs": 2})
     cfg = TrainConfig(hand="xhand", task="ketchup-30-70-s01-use_01", root=str(synth_root), preset="chord",
                       run_dir=str(tmp_path / "chord"), device="cpu")
-    scene, clip, ref = _setup(cfg, "chord", preset)
+    scene, clip, ref = setup_run(cfg, "chord", preset)
     n = int(np.floor(39 / 30 / 0.5 * 20 + 1e-9)) + 1  # 40 source frames at 30 Hz, half speed, 20 Hz
     assert (clip.rate_hz, clip.task.motion_speed, clip.n_steps, ref.qpos.shape[0]) == (20.0, 0.5, n, n)
     assert ref.rate_hz == 20.0
@@ -151,7 +152,7 @@ def test_the_chord_preset_reaches_the_environment(synth_root, tmp_path):
 
 
 def test_the_chord_sweep_grids_load():
-    from fold_warp.rl.sweep import cell_stages, load_grid
+    from fold_warp.train.sweep import cell_stages, load_grid
 
     g = load_grid("configs/sweeps/chord.yaml")
     assert g["methods"] == ["chord", "chord-fold"] and g["preset"] == "chord"
@@ -166,7 +167,7 @@ def test_the_chord_sweep_grids_load():
 def test_the_chord_quickstart_sweep_trains_evaluates_and_reports(synth_root, tmp_path):
     import yaml
 
-    from fold_warp.rl.sweep import sweep
+    from fold_warp.train.sweep import sweep
 
     grid = yaml.safe_load(open("configs/sweeps/chord_quickstart.yaml"))
     grid["run_root"] = str(tmp_path / "sw")

@@ -1,5 +1,5 @@
 """The library functions behind `fold-warp` commands, called without the CLI: the train command's
-stages and overrides (fold_warp.pipeline), the --format check (fold_warp.data.source.check_format)."""
+stages and overrides (fold_warp.train.pipeline), the --format check (fold_warp.data.source.check_format)."""
 
 import json
 
@@ -9,7 +9,7 @@ from fold_warp.errors import DataError, FoldError
 
 
 def test_parse_overrides():
-    from fold_warp.pipeline import parse_overrides
+    from fold_warp.train.pipeline import parse_overrides
 
     assert parse_overrides(["ppo.lr=1e-4", "ppo.hidden=[32,32]", "a=b=c"]) == {
         "ppo.lr": "1e-4", "ppo.hidden": "[32,32]", "a": "b=c"}
@@ -20,8 +20,8 @@ def test_parse_overrides():
 
 @pytest.fixture
 def fake_train(monkeypatch):
-    """fold_warp.rl.runner.train replaced by a recorder: (stage, config, resume) per call."""
-    import fold_warp.rl.runner as runner
+    """fold_warp.train.runner.train replaced by a recorder: (stage, config, resume) per call."""
+    import fold_warp.train.runner as runner
 
     calls = []
 
@@ -34,7 +34,7 @@ def fake_train(monkeypatch):
 
 
 def test_single_stage_goes_to_the_run_folder_as_given(fake_train, tmp_path):
-    from fold_warp.pipeline import train_stages
+    from fold_warp.train.pipeline import train_stages
 
     res = train_stages("baseline", tmp_path / "r", resume=True, from_last_good=True, override_config=True,
                        progress=False, distributed=True, task="t", epochs=7, overrides={"ppo.lr": "1"})
@@ -46,7 +46,7 @@ def test_single_stage_goes_to_the_run_folder_as_given(fake_train, tmp_path):
 
 def test_pipeline_resume_starts_never_begun_stages_and_keeps_the_encoder_in_one_process(fake_train, tmp_path,
                                                                                         capsys):
-    from fold_warp.pipeline import PIPELINE, train_stages
+    from fold_warp.train.pipeline import PIPELINE, train_stages
 
     (tmp_path / "p" / "imitator").mkdir(parents=True)
     (tmp_path / "p" / "imitator" / "summary.json").write_text(json.dumps({"epochs": 2}))

@@ -22,7 +22,7 @@ OVR = {"ppo.num_envs": 4, "ppo.minibatch": 64, "ppo.mini_epochs": 2, "ppo.hidden
 def _worker(rank, world, port, root, run_dir):
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
                       LOCAL_RANK=str(rank), OMP_NUM_THREADS="1")
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
     from fold_warp.rl import distributed as D
 
     cfg = TrainConfig(hand="xhand", task="ketchup-30-130-s01-use_01", root=root, run_dir=run_dir, device="cpu",
@@ -90,7 +90,7 @@ def test_two_gloo_processes_equal_one(synth_root, tmp_path):
     level, so after an epoch of 16 steps the policies agree to a few 1e-3."""
     import torch.multiprocessing as mp
 
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     single = TrainConfig(hand="xhand", task="ketchup-30-130-s01-use_01", root=str(synth_root),
                          run_dir=str(tmp_path / "single"), device="cpu", epochs=1, overrides=dict(OVR))
@@ -104,7 +104,8 @@ def test_two_gloo_processes_equal_one(synth_root, tmp_path):
 
 
 def test_distributed_without_torchrun_is_a_clear_error(tmp_path, synth_root):
-    from fold_warp.rl import TrainConfig, TrainError, train
+    from fold_warp.errors import TrainError
+    from fold_warp.train import TrainConfig, train
 
     for k in ("RANK", "WORLD_SIZE"):
         os.environ.pop(k, None)
@@ -116,7 +117,7 @@ def test_distributed_without_torchrun_is_a_clear_error(tmp_path, synth_root):
 def test_sweep_runs_a_grid_then_skips_finished_cells(synth_root, tmp_path):
     import yaml
 
-    from fold_warp.rl.sweep import sweep
+    from fold_warp.train.sweep import sweep
 
     grid = yaml.safe_load(open("configs/sweeps/quickstart.yaml"))
     grid["run_root"] = str(tmp_path / "sw")

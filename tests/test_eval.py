@@ -133,7 +133,7 @@ def runs(synth_root, tmp_path_factory):
     import torch
 
     from fold_warp.field.encoder import FieldEncoder
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base = tmp_path_factory.mktemp("evalruns")
     kw = dict(hand="xhand", task="ketchup-30-130-s01-use_01", root=str(synth_root), device="cpu",
@@ -163,12 +163,12 @@ def _residual_env(base, kw, n=EPISODES):
     import yaml
 
     from fold_warp.rl import TrainConfig
-    from fold_warp.rl.runner import _setup
+    from fold_warp.rl.setup import setup_run
     from fold_warp.env import EnvConfig, FoldEnv
     from fold_warp.sim.voc import VOCCurriculum
 
     preset = yaml.safe_load((base / "residual" / "config.yaml").read_text())["preset"]
-    scene, clip, ref = _setup(TrainConfig(run_dir=str(base / "residual"), **kw), "residual")
+    scene, clip, ref = setup_run(TrainConfig(run_dir=str(base / "residual"), **kw), "residual")
     env = FoldEnv(scene, clip, ref, n, "cpu",
                   EnvConfig(mode="residual", random_start=False, early_termination=False, field=True,
                             terminate_on_overflow=False, auto_reset=False, field_config=dict(preset.get("field") or {}),
@@ -242,7 +242,7 @@ def test_imitator_row_reports_hand_tracking(runs, evaluated):
     from fold_warp.eval.evaluate import eval_env, rollout
     from fold_warp.eval.metrics import HAND_KEYS
     from fold_warp.rl import TrainConfig
-    from fold_warp.rl.runner import _setup
+    from fold_warp.rl.setup import setup_run
 
     base, kw = runs
     res = evaluated["imitator"]
@@ -251,7 +251,7 @@ def test_imitator_row_reports_hand_tracking(runs, evaluated):
     assert res["replay"]["available"] and res["replay"]["source"] == "this run's policy"
     assert res["replay"]["aggregate"] == evaluated["residual"]["replay"]["aggregate"]
     # the reference actions replayed: zero commanded-target error, sub-centimetre tracking
-    scene, clip, ref = _setup(TrainConfig(run_dir=str(base / "imitator"), **kw), "imitator")
+    scene, clip, ref = setup_run(TrainConfig(run_dir=str(base / "imitator"), **kw), "imitator")
     env = eval_env(scene, clip, ref, 1, "cpu", "imitator", {})
     h = {k[5:]: v[0].mean() for k, v in rollout(env, lambda o: env.reference_action(), 20).items()
          if k.startswith("hand_")}
@@ -432,7 +432,7 @@ def chord_evaluated(runs):
     """`chord` and `chord-fold` runs beside the others (1 epoch; chord-fold reads the same encoder),
     evaluated like them."""
     from fold_warp.eval.evaluate import evaluate
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base, kw = runs
     for st in ("chord", "chord-fold"):
@@ -465,14 +465,14 @@ def test_chord_replay_is_the_zero_action_in_the_runs_environment(runs, chord_eva
     from fold_warp.eval.evaluate import eval_env, rollout, score
     from fold_warp.eval.metrics import CHORD_KEYS, sample_part_points
     from fold_warp.rl import TrainConfig
-    from fold_warp.rl.runner import _setup
+    from fold_warp.rl.setup import setup_run
     from fold_warp.rl.stages import STAGES
 
     base, kw = runs
     rep = chord_evaluated["chord"]["replay"]
     assert rep["available"] and rep["method"] == "replay (zero action)" and "imitator" not in rep
     assert rep["aggregate"] == chord_evaluated["chord-fold"]["replay"]["aggregate"]  # the same control, no field
-    scene, clip, ref = _setup(TrainConfig(run_dir=str(base / "chord"), **kw), "chord")
+    scene, clip, ref = setup_run(TrainConfig(run_dir=str(base / "chord"), **kw), "chord")
     st = STAGES["chord"]
     env = eval_env(scene, clip, ref, EPISODES, "cpu", st.mode, {}, rewards=st.rewards, env=st.env, field=False)
     assert float(env.reference_action().abs().max()) == 0.0

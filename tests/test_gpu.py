@@ -92,7 +92,7 @@ _TINY = {"ppo.num_envs": 64, "ppo.minibatch": 256, "ppo.mini_epochs": 1, "ppo.hi
 @pytest.fixture(scope="module")
 def cuda_runs(synth_root, tmp_path_factory):
     """Every training stage, two epochs each, on CUDA (tiny preset)."""
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base = tmp_path_factory.mktemp("cuda_runs")
     kw = dict(hand="xhand", task="ketchup-30-130-s01-use_01", root=str(synth_root), device="cuda", overrides=_TINY)
@@ -116,7 +116,7 @@ def test_resume_on_cuda(cuda_runs):
     """Round 1: `--resume` on CUDA died with 'RNG state must be a torch.ByteTensor'."""
     import torch
 
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base, kw, _ = cuda_runs
     a = TrainConfig(run_dir=str(base / "imit_a"), epochs=3, **kw)

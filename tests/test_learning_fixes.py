@@ -144,7 +144,7 @@ def test_collect_leaves_the_normaliser_to_the_epoch_end(make_env):
     statistics: a critic-only update (actor frozen) measures KL 0 and no clipping (the per-step
     normaliser logged KL 8.9, clip fraction 0.84, at the imitator's first epoch); `update_norm` then
     applies the epoch's observations once."""
-    from fold_warp.rl.epoch import EpochRecord, collect, update_norm
+    from fold_warp.train.epoch import EpochRecord, collect, update_norm
 
     env = make_env(nworld=2, mode="baseline", field=False, random_start=True)
     obs = env.observations()

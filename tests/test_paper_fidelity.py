@@ -212,7 +212,7 @@ def test_one_contact_threshold_for_the_dataset_and_the_online_field():
 
 
 def test_window_selection_ignores_assisted_episodes():
-    from fold_warp.rl.epoch import EpochRecord
+    from fold_warp.train.epoch import EpochRecord
 
     rec = EpochRecord()
     W = 3
@@ -233,7 +233,7 @@ def test_window_selection_ignores_assisted_episodes():
 @pytest.fixture(scope="module")
 def stage1(synth_root, tmp_path_factory):
     """A 1-epoch imitator and a small encoder beside it (the inputs of every stage-2 run)."""
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base = tmp_path_factory.mktemp("fidelity")
     kw = dict(hand="xhand", task="ketchup-30-130-s01-use_01", root=str(synth_root), device="cpu",
@@ -246,7 +246,7 @@ def stage1(synth_root, tmp_path_factory):
 
 def test_ablation_without_voc_gets_the_whole_budget(stage1):
     """Round 1: the no-VOC ablation 'reached zero' at epoch 0 and stopped after `after_zero_epochs`."""
-    from fold_warp.rl import train
+    from fold_warp.train import train
 
     base, kw, TrainConfig = stage1
     ov = {**kw["overrides"], "after_zero_epochs": 1, "forced_zero_epoch": 0}
@@ -259,7 +259,7 @@ def test_ablation_without_voc_gets_the_whole_budget(stage1):
 
 
 def test_baseline_has_no_warm_start_unless_asked(stage1):
-    from fold_warp.rl import train
+    from fold_warp.train import train
 
     base, kw, TrainConfig = stage1
     s = train("baseline", TrainConfig(run_dir=str(base / "baseline"), epochs=1, **kw), progress=False)
@@ -271,7 +271,7 @@ def test_baseline_has_no_warm_start_unless_asked(stage1):
 
 
 def test_missing_encoder_is_an_error_naming_the_file(stage1, tmp_path):
-    from fold_warp.rl import train
+    from fold_warp.train import train
     from fold_warp.errors import TrainError
 
     base, kw, TrainConfig = stage1
@@ -304,7 +304,7 @@ def test_zero_assistance_probe_logs_the_learning_curve(stage1):
     import json
 
     from fold_warp.eval.evaluate import evaluate
-    from fold_warp.rl import train
+    from fold_warp.train import train
 
     base, kw, TrainConfig = stage1
     ov = {**kw["overrides"], "eval_every": 1, "ppo.critic_warmup_epochs": 1}

@@ -98,7 +98,7 @@ def latent32(request, synth_root, tmp_path_factory):
     """imitator -> encoder -> residual with a 32-d field latent (tiny: 4 worlds, 1 epoch each); the
     encoder stage on 8 random field samples, or (slow) on its real dataset."""
     from fold_warp.field import dataset
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base = tmp_path_factory.mktemp("latent32")
     kw = dict(hand="xhand", task=TASK, root=str(synth_root), device="cpu",
@@ -119,7 +119,7 @@ def test_one_latent_dim_for_encoder_env_policy_and_evaluation(latent32):
     from fold_warp.eval.evaluate import eval_env, evaluate
     from fold_warp.field.encoder import field_latent_fn
     from fold_warp.rl.checkpoint import load_encoder, load_run_policy
-    from fold_warp.rl.runner import TrainConfig, _setup
+    from fold_warp.rl.setup import TrainConfig, setup_run
 
     base, kw = latent32
     enc = load_encoder(base / "encoder" / "encoder.pt")
@@ -131,7 +131,7 @@ def test_one_latent_dim_for_encoder_env_policy_and_evaluation(latent32):
     cfg = yaml.safe_load((base / "residual" / "config.yaml").read_text())
     assert cfg["preset"]["latent_dim"] == 32 and "latent_dim" not in cfg["preset"]["encoder"]
     # the evaluation environment: 32 latent columns, filled by the encoder from the start state's field
-    scene, clip, ref = _setup(TrainConfig(run_dir=str(base / "residual"), **kw), "residual")
+    scene, clip, ref = setup_run(TrainConfig(run_dir=str(base / "residual"), **kw), "residual")
     env = eval_env(scene, clip, ref, 1, "cpu", "residual", cfg["preset"])
     assert env.obs_dim == imit_dim + 32
     env.latent_fn = field_latent_fn(enc)
@@ -148,7 +148,7 @@ def test_one_latent_dim_for_encoder_env_policy_and_evaluation(latent32):
 
 
 def test_an_encoder_of_another_width_is_refused(latent32, tmp_path):
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base, kw = latent32
     ov = {**kw["overrides"], "latent_dim": 16}
@@ -162,7 +162,7 @@ def test_a_run_recorded_before_the_typed_preset_resumes_with_equal_settings(late
     settings finds nothing changed (finished: nothing to do); a changed one names the key."""
     import shutil
 
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
     from fold_warp.errors import ConfigMismatchError
 
     base, kw = latent32

@@ -54,7 +54,7 @@ def test_train_or_reuse_keeps_finished_runs_and_restarts_unfinished_ones(tmp_pat
 
 
 def test_stage_list_names_every_step_the_job_runs():
-    from fold_warp.pipeline import PIPELINE
+    from fold_warp.train.pipeline import PIPELINE
     from fold_warp.quickstart import QUICKSTART_STAGES
 
     text = " ".join(QUICKSTART_STAGES)

@@ -310,7 +310,7 @@ def test_paper_real_sweep_is_table_one():
 
     from fold_warp.data.clips import load_task
     from fold_warp.paths import configs_dir
-    from fold_warp.rl.sweep import load_grid
+    from fold_warp.train.sweep import load_grid
 
     g = load_grid(configs_dir() / "sweeps" / "paper_real.yaml")
     assert g["hands"] == ["inspire", "allegro", "xhand", "schunk"] and g["methods"] == ["fold", "dexmachina"]
@@ -327,7 +327,7 @@ def test_sweep_skips_a_task_the_root_lacks_in_one_line(tmp_path, monkeypatch, ca
     import yaml
 
     from fold_warp.data.synthetic import write_arctic
-    from fold_warp.rl import sweep as S
+    from fold_warp.train import sweep as S
 
     root = tmp_path / "demos"
     write_arctic(root, objects=["box"], seed=0)

@@ -54,7 +54,7 @@ def runs(synth_root, tmp_path_factory):
     """Two tiny baseline runs (policies as created, seeds 0 and 1: different rollouts, the field on),
     evaluated over STEPS control steps; and an imitator-like copy of the first without the field."""
     from fold_warp.eval.evaluate import evaluate
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base = tmp_path_factory.mktemp("renderruns")
     kw = dict(hand="xhand", task="ketchup-30-130-s01-use_01", root=str(synth_root), device="cpu",

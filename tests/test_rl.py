@@ -136,7 +136,7 @@ def tiny_train(synth_root, tmp_path_factory):
 
 
 def test_resumed_run_equals_an_uninterrupted_run(tiny_train):
-    from fold_warp.rl import train
+    from fold_warp.train import train
 
     base, kw, TrainConfig = tiny_train
     a = TrainConfig(run_dir=str(base / "a"), epochs=3, **kw)
@@ -155,9 +155,9 @@ def test_resumed_run_equals_an_uninterrupted_run(tiny_train):
 
 
 def test_short_imitator_run_beats_the_untrained_policy(tiny_train, synth_root):
-    from fold_warp.rl import train
+    from fold_warp.train import train
     from fold_warp.rl.checkpoint import load_policy
-    from fold_warp.rl.runner import _setup
+    from fold_warp.rl.setup import setup_run
     from fold_warp.env import EnvConfig, FoldEnv
 
     base, kw, TrainConfig = tiny_train
@@ -165,7 +165,7 @@ def test_short_imitator_run_beats_the_untrained_policy(tiny_train, synth_root):
     summary = train("imitator", cfg, progress=False)
     assert json.loads((base / "imit" / "summary.json").read_text())["stage"] == "imitator"
     trained = load_policy(base / "imit" / "checkpoints" / "policy.pt")
-    scene, clip, ref = _setup(cfg, "imitator")
+    scene, clip, ref = setup_run(cfg, "imitator")
 
     def score(policy):
         env = FoldEnv(scene, clip, ref, 4, "cpu", EnvConfig(mode="imitator", field=False))
@@ -208,7 +208,7 @@ def test_evaluation_records_every_frame_and_prescribed_object_tracks(tiny_train)
 
     from fold_warp.eval.evaluate import evaluate
     from fold_warp.export.usd import export_run
-    from fold_warp.rl import train
+    from fold_warp.train import train
 
     base, kw, TrainConfig = tiny_train
     cfg = TrainConfig(run_dir=str(base / "evalrun"), epochs=1, **kw)

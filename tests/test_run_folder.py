@@ -326,7 +326,7 @@ def test_train_on_a_missing_gpu_fails_before_any_work(base, capsys):
     assert not run.exists()
     # the Python API checks it too, before the demo is read
     from fold_warp.errors import FoldError
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     t0 = time.perf_counter()
     with pytest.raises(FoldError, match="CUDA"):
@@ -360,7 +360,7 @@ def test_pipeline_resume_skips_finished_resumes_interrupted_starts_new(base, mon
     its field dataset for minutes on a CPU.)"""
     from fold_warp.field.encoder import FieldEncoder
     from fold_warp.rl import checkpoint as C
-    from fold_warp.rl import runner
+    from fold_warp.train import runner
 
     def fake_encoder(config, preset, run, progress):
         m = FieldEncoder(preset.latent_dim)
@@ -460,7 +460,7 @@ def test_a_preset_key_added_after_the_run_counts_as_its_default(tmp_path):
     from fold_warp.errors import ConfigMismatchError
     from fold_warp.rl.run_folder import PRESET_VERSION, check_resume_config
     from fold_warp.rl.preset import Preset
-    from fold_warp.rl.runner import _saved_preset
+    from fold_warp.train.runner import _saved_preset
 
     cur = Preset.from_dict({}).to_dict()  # every key at its default
     old = json.loads(json.dumps(cur))

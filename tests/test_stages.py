@@ -77,7 +77,7 @@ def test_a_new_stage_is_one_row(synth_root, tmp_path, monkeypatch):
     key): one row, then training, config.yaml, the budget from `epochs.chord` and the evaluation all
     follow it."""
     from fold_warp.eval.evaluate import evaluate
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     import fold_warp.env as E
 

@@ -54,7 +54,7 @@ def run(synth_root, tmp_path_factory):
 
     from fold_warp.eval.evaluate import evaluate
     from fold_warp.field.encoder import FieldEncoder
-    from fold_warp.rl import TrainConfig, train
+    from fold_warp.train import TrainConfig, train
 
     base = tmp_path_factory.mktemp("trajruns")
     kw = dict(hand="xhand", task="ketchup-30-130-s01-use_01", root=str(synth_root), device="cpu",
@@ -74,10 +74,10 @@ def run(synth_root, tmp_path_factory):
 def scene(run):
     import yaml
 
-    from fold_warp.rl.runner import TrainConfig, _setup
+    from fold_warp.rl.setup import TrainConfig, setup_run
 
     cfg = yaml.safe_load((run / "config.yaml").read_text())
-    return _setup(TrainConfig(**cfg["train"]), cfg["stage"])
+    return setup_run(TrainConfig(**cfg["train"]), cfg["stage"])
 
 
 BASE = {"left": [-0.5, 0.1, 0.05, np.cos(0.3), 0.0, 0.0, np.sin(0.3)],

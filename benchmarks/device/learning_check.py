@@ -38,7 +38,7 @@ SR_MARGIN = 0.10
 
 def _grid(path, run_root, overrides) -> dict:
     from fold_warp.rl.preset import Preset
-    from fold_warp.rl.sweep import load_grid
+    from fold_warp.train.sweep import load_grid
 
     g = load_grid(path)
     if run_root:
@@ -56,7 +56,7 @@ def _train(grid, root, device, split: bool, log_dir: Path) -> dict:
     """The cell's stages: the shared ones (imitator, encoder) in this process, then the methods' own
     stages, as concurrent processes on the one device with `split`."""
     from fold_warp.rl.stages import METHODS
-    from fold_warp.rl.sweep import cell_stages, run_cell
+    from fold_warp.train.sweep import cell_stages, run_cell
 
     hand, task = grid["hands"][0], grid["tasks"][0]
     stages = cell_stages(grid)
@@ -72,7 +72,7 @@ def _train(grid, root, device, split: bool, log_dir: Path) -> dict:
         gpath.write_text(json.dumps(grid))
         procs = []
         for st in own:
-            code = ("import json, sys; from fold_warp.rl.sweep import run_cell; "
+            code = ("import json, sys; from fold_warp.train.sweep import run_cell; "
                     f"g = json.load(open({str(gpath)!r})); run_cell({hand!r}, {task!r}, [{st!r}], g, {str(root)!r}, "
                     f"{device!r})")
             log = open(log_dir / f"learning_check_{st}.log", "w")

@@ -50,17 +50,6 @@ def row_keys(stage) -> tuple:
     return CHORD_KEYS if stage.rewards == "chord" else KEYS
 
 
-def _run_config(run: Path) -> dict:
-    import yaml
-
-    p = run / "config.yaml"
-    if not p.exists():
-        from fold_warp.errors import TrainError
-
-        raise TrainError(f"{run}: not a training run (no config.yaml)")
-    return yaml.safe_load(p.read_text())
-
-
 def eval_env(scene, clip, ref, episodes: int, device, mode: str, preset, seed: int = 0,
              latent_in_obs: bool | None = None, env: dict | None = None, rewards: str = "fold",
              field: bool | None = None):
@@ -252,12 +241,12 @@ def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field
     from fold_warp.field.encoder import field_latent_fn
     from fold_warp.rl.checkpoint import load_run_policy
     from fold_warp.rl.preset import Preset
-    from fold_warp.rl.runner import TrainConfig, _setup
+    from fold_warp.rl.setup import TrainConfig, read_run_config, setup_run
     from fold_warp.rl.stages import get_stage
     from fold_warp.sim.batch import resolve_device
 
     run = Path(run_dir)
-    cfg = _run_config(run)
+    cfg = read_run_config(run)
     stage = cfg["stage"]
     st = get_stage(stage)
     if st.trainer != "ppo":
@@ -267,7 +256,7 @@ def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field
     if device is not None:
         tc.device = device
     dev = resolve_device(tc.device)
-    scene, clip, ref = _setup(tc, stage, preset)
+    scene, clip, ref = setup_run(tc, stage, preset)
     mode, latent, keys = st.mode, st.latent_source(preset), row_keys(st)
     T = clip.n_steps
     n = T - 1 if steps is None else max(1, min(int(steps), T - 1))

@@ -33,11 +33,10 @@ def load_eval_record(run_dir) -> dict:
 
 def run_scene(run_dir):
     """The scene of a training run, rebuilt from its config.yaml (hand, task, demo source)."""
-    from fold_warp.eval.evaluate import _run_config
-    from fold_warp.rl.runner import TrainConfig, _setup
+    from fold_warp.rl.setup import TrainConfig, read_run_config, setup_run
 
-    cfg = _run_config(Path(run_dir))
-    scene, _, _ = _setup(TrainConfig(**cfg["train"]), cfg["stage"], cfg.get("preset"))
+    cfg = read_run_config(Path(run_dir))
+    scene, _, _ = setup_run(TrainConfig(**cfg["train"]), cfg["stage"], cfg.get("preset"))
     return scene
 
 

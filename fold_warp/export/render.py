@@ -201,11 +201,11 @@ class RolloutView:
     def _label(self) -> str:
         import json
 
-        from fold_warp.eval.evaluate import _run_config
+        from fold_warp.rl.setup import read_run_config
 
         p = self.run / "eval.json"
         info = json.loads(p.read_text()) if p.exists() else {}
-        cfg = _run_config(self.run)
+        cfg = read_run_config(self.run)
         method = info.get("method", cfg["stage"])
         where = "" if self.run.name == method else f" ({self.run.name})"
         return f"{method}{where}: {info.get('hand', self.scene.hand_name)}, {info.get('task', cfg['train']['task'])}"

@@ -586,8 +586,7 @@ def export_trajectory(run_dir, out_dir, *, rate_hz: float = CONTROL_HZ, base_fra
     `base_frame`: `parse_base_frames` input; `limits`: `parse_limits` input; `arm_mjcf`: a path (both
     sides) or ``side=path`` values; `ik`: IK_DEFAULTS overrides; `verify`: replay the export in the
     simulation (`replay_exported`) and put the round-trip errors in the report."""
-    from fold_warp.eval.evaluate import _run_config
-    from fold_warp.rl.runner import TrainConfig, _setup
+    from fold_warp.rl.setup import TrainConfig, read_run_config, setup_run
 
     rate = check_rate(rate_hz)
     bases = parse_base_frames(base_frame)
@@ -599,9 +598,9 @@ def export_trajectory(run_dir, out_dir, *, rate_hz: float = CONTROL_HZ, base_fra
     if not 0 <= int(world) < W:
         raise _err(f"--world {world}: the record holds worlds 0..{W - 1}")
     arms = {s: ArmIK(p, arm_site, **(ik or {})) for s, p in arm_paths.items()}
-    cfg = _run_config(run)
+    cfg = read_run_config(run)
     tc = TrainConfig(**cfg["train"])
-    scene, clip, ref = _setup(tc, cfg["stage"], cfg.get("preset"))
+    scene, clip, ref = setup_run(tc, cfg["stage"], cfg.get("preset"))
     m = scene.model
     if arr["ctrl"].shape[2] != m.nu or arr["xpos"].shape[2] != m.nbody:
         raise _err(f"{run}/eval_frames.npz: {arr['ctrl'].shape[2]} actuators / {arr['xpos'].shape[2]} bodies, the "
@@ -817,15 +816,15 @@ def replay_exported(run_dir, out_dir, world: int = 0, c_mujoco: bool = True) -> 
     import mujoco
     import torch
 
-    from fold_warp.eval.evaluate import _run_config, eval_env, rollout
-    from fold_warp.rl.runner import TrainConfig, _setup
+    from fold_warp.eval.evaluate import eval_env, rollout
+    from fold_warp.rl.setup import TrainConfig, read_run_config, setup_run
 
     run, arr = load_record(run_dir)
     ex = load_exported(out_dir)
     meta = ex["meta"]
-    cfg = _run_config(run)
+    cfg = read_run_config(run)
     tc = TrainConfig(**cfg["train"])
-    scene, clip, ref = _setup(tc, cfg["stage"], cfg.get("preset"))
+    scene, clip, ref = setup_run(tc, cfg["stage"], cfg.get("preset"))
     m = scene.model
     n = arr["ctrl"].shape[1]
     src_rate = float(meta["source_rate_hz"])

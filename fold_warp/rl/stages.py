@@ -1,4 +1,4 @@
-"""The training stages: one row each, read by the trainer (``rl.runner``), the evaluation
+"""The training stages: one row each, read by the trainer (``train.runner``), the evaluation
 (``eval.evaluate``), the trajectory export, the sweep and the CLI.
 
 A row says what a stage trains and in which environment: the trainer (PPO in ``FoldEnv``, or the

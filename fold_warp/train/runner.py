@@ -6,7 +6,7 @@ residual policy on the field latent, VOC curriculum; ``baseline``: DexMachina, o
 curriculum, DexMachina rewards; the ablations ``residual-novoc`` / ``residual-nofield``). Their
 settings are the typed preset (``rl.preset.Preset``), the run folder (``config.yaml``,
 ``checkpoints/``, ``scalars.jsonl``, ``summary.json``, the resume checks) is ``rl.run_folder``'s, an
-epoch's rollout, record and scalars are ``rl.epoch``'s; this module builds a stage's environment and
+epoch's rollout, record and scalars are ``train.epoch``'s; this module builds a stage's environment and
 policy and runs the loop.
 ``resume=True`` continues a run exactly (policy, optimiser, normaliser, curriculum, environment and
 RNG states), so long runs can be done in 10-minute chunks.
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import random
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,54 +27,13 @@ from fold_warp.rl import checkpoint as C
 from fold_warp.rl import distributed as D
 from fold_warp.rl import run_folder as RF
 from fold_warp.rl.logger import Logger
-from fold_warp.rl.epoch import EpochRecord, ZeroAssistanceProbe, collect, epoch_scalars, update_norm, window_mean
 from fold_warp.rl.modules import ActorCritic
 from fold_warp.rl.ppo import PPO
 from fold_warp.rl.preset import Preset
+from fold_warp.rl.setup import TrainConfig, setup_run
 from fold_warp.rl.stages import STAGES, Stage, get_stage
 from fold_warp.rl.storage import Rollout
-
-
-@dataclass
-class TrainConfig:
-    hand: str = "allegro"
-    task: str = "box-30-230-s01-use_01"
-    root: str = ""
-    run_dir: str = "runs/fold"
-    preset: str = "quickstart"
-    device: str | None = None
-    seed: int = 0
-    epochs: int | None = None  # None: the preset's budget for the stage
-    imitator_run: str | None = None  # residual: the stage-1 run folder (default: <run_dir>/../imitator)
-    encoder_run: str | None = None  # residual: the encoder run folder (default: <run_dir>/../encoder)
-    overrides: dict = field(default_factory=dict)
-    distributed: bool = False  # torchrun: one process per GPU (gloo on CPU), see fold_warp.rl.distributed
-    format: str = ""  # demo format ('arctic', 'dexmachina'); empty: the task YAML's, else detected from root
-    hand_mjcf: str = ""  # a user's right hand (MJCF or URDF) instead of the built-in `hand`
-    hand_spec: str = ""  # its YAML (root_body, fingertips, keypoints, wrist_joints; see assets.hands)
-    builtin_object: bool = False  # the built-in object where the demo root has no model of it (else an error)
-
-
-def _setup(config: TrainConfig, stage: str, preset=None):
-    """(scene, clip, reference) of the run: the clip at `preset`'s control rate and motion speed (a
-    Preset or a config.yaml preset mapping; None: the defaults, 60 Hz at the task's speed)."""
-    from fold_warp.data.clips import load_task
-    from fold_warp.retarget import cached_retarget
-    from fold_warp.sim.scene import load_task_scene
-
-    preset = Preset.coerce(preset)
-    task = preset.timed_task(load_task(config.task))
-    if not (config.root or task.root):
-        raise TrainError("training needs --root: a demo root (ARCTIC layout or DexMachina folder; `fold-warp demo "
-                         "synth` makes one), or a task YAML naming one (root:)")
-    if bool(config.hand_mjcf) != bool(config.hand_spec):
-        raise TrainError("a user hand needs both --hand-mjcf (the model) and --hand-spec (its YAML)")
-    clip, scene = load_task_scene(task, config.root or None, config.format or None, config.hand,
-                                  rate_hz=preset.control_hz, hand_mjcf=config.hand_mjcf or None,
-                                  hand_spec=config.hand_spec or None, builtin_object=config.builtin_object)
-    cache = Path(config.run_dir).parent / "cache"
-    ref = cached_retarget(scene, clip, cache)
-    return scene, clip, ref
+from fold_warp.train.epoch import EpochRecord, ZeroAssistanceProbe, collect, epoch_scalars, update_norm, window_mean
 
 
 def _make_env(st: Stage, scene, clip, ref, preset: Preset, config):
@@ -259,7 +218,7 @@ def _train_encoder(config, preset: Preset, run, progress):
     from fold_warp.field.encoder import train_encoder
 
     t0 = time.time()
-    scene, clip, ref = _setup(config, "encoder", preset)
+    scene, clip, ref = setup_run(config, "encoder", preset)
     e = preset.encoder
     # the contact map of the online field (one threshold, the preset's `field` section, for both)
     ds = build_field_dataset(scene, clip, ref, e.samples_per_step, threshold=preset.field.contact_threshold,
@@ -282,7 +241,7 @@ def _train_encoder(config, preset: Preset, run, progress):
 def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None):
     t_start = time.time()
     ppo_cfg = replace(preset.ppo)
-    scene, clip, ref = _setup(config, st.name, preset)
+    scene, clip, ref = setup_run(config, st.name, preset)
     env = _make_env(st, scene, clip, ref, preset, config)
     dev = env.tdev
     if dev.type == "cuda" and preset.tf32:  # TF32 matmuls for the policy, critic and encoder

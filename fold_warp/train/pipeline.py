@@ -33,7 +33,8 @@ def train_stages(stage: str, run_dir, *, resume: bool = False, from_last_good: b
     settings), resumes interrupted ones and starts never-begun ones, and says which on stderr.
     `distributed` applies to the PPO stages (the encoder trains in one process)."""
     from fold_warp.rl.run_folder import run_status
-    from fold_warp.rl.runner import TrainConfig, train
+    from fold_warp.rl.setup import TrainConfig
+    from fold_warp.train.runner import train
 
     pipeline = stage == "pipeline"
     results = {}

@@ -18,8 +18,9 @@ from pathlib import Path
 
 from fold_warp.errors import TrainError
 from fold_warp.rl.preset import Preset
-from fold_warp.rl.runner import TrainConfig, train
+from fold_warp.rl.setup import TrainConfig
 from fold_warp.rl.stages import METHODS, STAGES
+from fold_warp.train.runner import train
 
 
 def load_grid(path) -> dict:
@@ -96,7 +97,7 @@ def sweep(grid_path, root, device=None, parallel: int = 1, gpus=None, evaluate: 
         procs = []
         for i, (h, t) in enumerate(cells):
             env = dict(os.environ, CUDA_VISIBLE_DEVICES=gpus[i % len(gpus)])
-            code = ("import sys, json; from fold_warp.rl.sweep import load_grid, run_cell, cell_stages; "
+            code = ("import sys, json; from fold_warp.train.sweep import load_grid, run_cell, cell_stages; "
                     f"g = load_grid({str(grid_path)!r}); g['builtin_object'] = {bool(grid.get('builtin_object'))!r}; "
                     f"print(json.dumps(run_cell({h!r}, {t!r}, cell_stages(g), g, {str(root)!r}, "
                     f"{device!r})))")
