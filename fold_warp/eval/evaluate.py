@@ -59,17 +59,14 @@ def eval_env(scene, clip, ref, episodes: int, device, mode: str, preset, seed: i
     exactly 0), the field on (`field` None: except in imitator mode), the run preset's field, env
     settings and latent width (`preset`: a ``rl.preset.Preset`` or a config.yaml's preset mapping),
     then the stage's own env settings (`env`, ``Stage.env``)."""
-    from dataclasses import asdict
-
-    from fold_warp.env import EnvConfig, FoldEnv
+    from fold_warp.env import FoldEnv
     from fold_warp.rl.preset import Preset
     from fold_warp.sim.voc import VOCCurriculum
 
     preset = Preset.coerce(preset)
     field = mode != "imitator" if field is None else field
-    cfg = EnvConfig(mode=mode, rewards=rewards, random_start=False, early_termination=False, field=field,
-                    terminate_on_overflow=False, auto_reset=False, latent_in_obs=latent_in_obs, seed=seed,
-                    latent_dim=preset.latent_dim, field_config=asdict(preset.field), **{**preset.env, **(env or {})})
+    cfg = preset.env_config(env, mode=mode, rewards=rewards, random_start=False, early_termination=False, field=field,
+                            terminate_on_overflow=False, auto_reset=False, latent_in_obs=latent_in_obs, seed=seed)
     env = FoldEnv(scene, clip, ref, episodes, device, cfg, VOCCurriculum(clip.demo.T, enabled=False))
     if float(env.kp_gain.abs().max()) or float(env.kv_gain.abs().max()) or float(env.force_range.abs().max()):
         raise FoldError("evaluation: the VOC is not exactly zero (gains or force range); the protocol needs "

@@ -142,6 +142,15 @@ class Preset:
         """`task` (a ``data.clips.Task``) at this preset's motion speed (null: as it is)."""
         return task if self.motion_speed is None else dataclasses.replace(task, motion_speed=self.motion_speed)
 
+    def env_config(self, stage_env: dict | None = None, **settings) -> EnvConfig:
+        """The ``EnvConfig`` of an environment under this preset: the defaults, then the preset's ``env``
+        settings, then the stage's (`stage_env`, ``Stage.env``), then `settings` (what the trainer or the
+        evaluation sets itself, ``ENV_STAGE_KEYS``), with the preset's latent width and field."""
+        cfg = dataclasses.replace(EnvConfig(), **self.env)
+        cfg = dataclasses.replace(cfg, **(stage_env or {}))
+        return dataclasses.replace(cfg, latent_dim=self.latent_dim, field_config=dataclasses.asdict(self.field),
+                                   **settings)
+
     def epochs_for(self, stage) -> int | None:
         """The preset's budget of `stage` (a ``stages.Stage``), None = by clip length."""
         e = self.epochs.get(stage.budget_key)

@@ -38,17 +38,16 @@ from fold_warp.train.epoch import EpochRecord, ZeroAssistanceProbe, collect, epo
 
 def _make_env(st: Stage, scene, clip, ref, preset: Preset, config):
     """The stage's training environment: this process's share of the preset's worlds."""
-    from fold_warp.env import EnvConfig, FoldEnv
+    from fold_warp.env import FoldEnv
     from fold_warp.sim.voc import VOCCurriculum
 
     n, K, r = preset.ppo.num_envs, D.world_size(), D.rank()
     if n % K:
         raise TrainError(f"num_envs {n} must divide among {K} processes")
     local = n // K
-    env_cfg = EnvConfig(mode=st.mode, rewards=st.rewards, random_start=True, field=st.field, seed=config.seed,
-                        latent_in_obs=st.latent_source(preset) != "none", latent_dim=preset.latent_dim,
-                        world_offset=r * local, global_nworld=n, field_config=asdict(preset.field),
-                        **{**preset.env, **st.env})
+    env_cfg = preset.env_config(st.env, mode=st.mode, rewards=st.rewards, random_start=True, field=st.field,
+                                seed=config.seed, latent_in_obs=st.latent_source(preset) != "none",
+                                world_offset=r * local, global_nworld=n)
     voc = VOCCurriculum(clip.demo.T, replace(preset.voc), enabled=st.voc, episode_steps=clip.n_steps)
     if preset.forced_zero_epoch is not None:
         voc.forced_zero = preset.forced_zero_epoch
