@@ -1,10 +1,15 @@
 """The `fold-warp` command. Thin layer over the Python API; every error the project raises on bad
-input is printed as one line (`error: ...`) with exit code 2."""
+input is printed as one line (`error: ...`) with exit code 2.
+
+The library's messages (``logging``, under the ``fold_warp`` logger) go to stderr as plain lines:
+progress notes and warnings by default, warnings only with `--quiet`, debug messages too with
+`--verbose`."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 
@@ -339,6 +344,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(prog="fold-warp", description=DESCRIPTION)
     p.add_argument("--version", action="version", version=f"fold-warp {__version__}")
+    v = p.add_mutually_exclusive_group()
+    v.add_argument("-q", "--quiet", action="store_true", help="library messages: warnings only (no progress notes)")
+    v.add_argument("-v", "--verbose", action="store_true",
+                   help="library messages: debug ones too, and Warp's own log (as FOLD_WARP_VERBOSE=1)")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     a = sub.add_parser("assets", help="built-in hand/object files").add_subparsers(dest="sub", required=True)
@@ -547,6 +556,40 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to the current ``sys.stderr`` (looked up per message, so a redirected or
+    captured stderr gets the lines)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _):
+        pass
+
+
+def _log_to_stderr(args):
+    """The library's messages on stderr, one plain line each, at the level of --quiet / --verbose; returns
+    the function that undoes it (main() may run several times in one process)."""
+    level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
+    logger = logging.getLogger("fold_warp")
+    handler = _StderrHandler()
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    before = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(level)
+
+    def undo():
+        logger.removeHandler(handler)
+        logger.setLevel(before)
+
+    return undo
+
+
 def _quiet_warp() -> None:
     """Warp prints a banner (and a line per module it loads) on standard output when it starts at its
     default log level, before a command's own output: `--json` would not parse. Sets the level
@@ -569,17 +612,20 @@ def main(argv=None) -> int:
             args.overrides = list(args.overrides) + extra
         else:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    undo_logging = _log_to_stderr(args)
     try:
         if getattr(args, "device", None) is not None:  # before any loading, retargeting or allocation
             from fold_warp.sim.batch import check_device
 
             check_device(args.device)
-        if hasattr(args, "device"):  # a command that runs Warp
+        if hasattr(args, "device") and not args.verbose:  # a command that runs Warp
             _quiet_warp()
         rc = args.func(args)
     except FoldError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    finally:
+        undo_logging()
     return int(rc or 0)
 
 

@@ -2,6 +2,7 @@
 stages and overrides (fold_warp.train.pipeline), the --format check (fold_warp.data.source.check_format)."""
 
 import json
+import logging
 
 import pytest
 
@@ -45,8 +46,10 @@ def test_single_stage_goes_to_the_run_folder_as_given(fake_train, tmp_path):
 
 
 def test_pipeline_resume_starts_never_begun_stages_and_keeps_the_encoder_in_one_process(fake_train, tmp_path,
-                                                                                        capsys):
+                                                                                        caplog):
     from fold_warp.train.pipeline import PIPELINE, train_stages
+
+    caplog.set_level(logging.INFO, logger="fold_warp")
 
     (tmp_path / "p" / "imitator").mkdir(parents=True)
     (tmp_path / "p" / "imitator" / "summary.json").write_text(json.dumps({"epochs": 2}))
@@ -57,10 +60,33 @@ def test_pipeline_resume_starts_never_begun_stages_and_keeps_the_encoder_in_one_
     # finished imitator: resumed (train skips it); encoder and residual never started: fresh starts
     assert [c[2] for c in fake_train] == [True, False, False]
     assert [c[1].distributed for c in fake_train] == [True, False, True]
-    err = capsys.readouterr().err.splitlines()
+    err = [r.getMessage() for r in caplog.records]  # the library logs; the CLI prints them on stderr
     assert err == [f"encoder: {tmp_path / 'p' / 'encoder'} never started: starting it",
                    f"residual: {tmp_path / 'p' / 'residual'} never started: starting it"]
 
+
+
+def test_the_cli_prints_the_library_messages_and_quiet_hides_the_notes(fake_train, tmp_path, capsys):
+    """`fold-warp` shows the library's log on stderr as plain lines (INFO and up); `--quiet` keeps
+    warnings only, `--verbose` adds debug messages; main() leaves the `fold_warp` logger as it found it."""
+    import logging
+
+    from fold_warp.cli import main
+    from fold_warp.train.pipeline import PIPELINE
+
+    argv = ["train", "pipeline", "--run-dir", str(tmp_path / "p"), "--resume", "--task", "t"]
+    notes = [f"{st}: {tmp_path / 'p' / st} never started: starting it" for st in PIPELINE]
+    assert main(argv) == 0
+    assert capsys.readouterr().err.splitlines() == notes
+    assert main(["--quiet", *argv]) == 0
+    assert capsys.readouterr().err == ""
+    assert main(["--verbose", *argv]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert all(n in err for n in notes)
+    logger = logging.getLogger("fold_warp")
+    assert logger.handlers == [] and logger.level == logging.NOTSET
+    with pytest.raises(SystemExit):  # one or the other
+        main(["--quiet", "--verbose", *argv])
 
 def test_check_format_against_the_folder_and_the_task(synth_root, tmp_path):
     from fold_warp.data.source import check_format

@@ -320,7 +320,7 @@ def test_paper_real_sweep_is_table_one():
                                                          "Mixer-300", "Notebook-300", "Waffleiron-300"]
 
 
-def test_sweep_skips_a_task_the_root_lacks_in_one_line(tmp_path, monkeypatch, capsys):
+def test_sweep_skips_a_task_the_root_lacks_in_one_line(tmp_path, monkeypatch, caplog):
     """A grid task whose clip the demo root does not hold is skipped before anything trains, one line
     on stderr, its cells marked missing; the others train (run_cell stubbed); the grid's format and
     builtin_object reach the cells' TrainConfig."""
@@ -339,5 +339,5 @@ def test_sweep_skips_a_task_the_root_lacks_in_one_line(tmp_path, monkeypatch, ca
     out = S.sweep(grid, root, "cpu", evaluate=False)
     assert cells == [("allegro", "box-30-230-s01-use_01")]
     assert out["cells"]["allegro/ketchup-30-130-s01-use_01"].startswith("missing: ")
-    err = [ln for ln in capsys.readouterr().err.splitlines() if "skipping" in ln]
+    err = [r.getMessage() for r in caplog.records if "skipping" in r.getMessage()]  # the CLI prints them
     assert len(err) == 1 and "ketchup-30-130-s01-use_01" in err[0]

@@ -222,7 +222,7 @@ def test_resume_without_a_checkpoint_is_an_error_that_writes_nothing(base, ref_r
 
 
 # ------------------------------------------------------------------ item 2: one writer per folder
-def test_a_second_writer_is_refused_and_a_killed_holder_is_reported(base, ref_run, capsys):
+def test_a_second_writer_is_refused_and_a_killed_holder_is_reported(base, ref_run, capsys, caplog):
     from fold_warp.rl.run_folder import RunLock
 
     run = _copy(ref_run, base / "locked")
@@ -243,7 +243,7 @@ def test_a_second_writer_is_refused_and_a_killed_holder_is_reported(base, ref_ru
     lock = RunLock(run).acquire()
     try:
         assert lock.stale["pid"] == holder.pid  # named, and taken over
-        assert f"pid {holder.pid}" in capsys.readouterr().err
+        assert f"pid {holder.pid}" in caplog.text  # a warning (the CLI prints it on stderr)
         with pytest.raises(Exception, match=f"pid {os.getpid()}"):  # one writer, even in one process
             RunLock(run).acquire()
     finally:

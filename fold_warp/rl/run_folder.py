@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import fnmatch
 import json
+import logging
 import os
 import socket
 import sys
@@ -35,6 +36,8 @@ from fold_warp.rl import distributed as D
 from fold_warp.rl.checkpoint import (atomic_write_bytes, atomic_write_text, epoch_files, json_safe, load_checkpoint,
                                      load_checkpoint_file, read_json, read_yaml)
 from fold_warp.rl.logger import trim_scalars
+
+log = logging.getLogger(__name__)
 
 LOCK_NAME = ".lock"
 LAST_GOOD_FLAG = "--resume-from-last-good"
@@ -127,8 +130,8 @@ class RunLock:
         if old is not None:
             self.stale = old
             if not quiet:
-                print(f"note: {self.path} names {_describe(old)}, which no longer holds it (killed?); "
-                      f"taking it over", file=sys.stderr)
+                log.warning(f"note: {self.path} names {_describe(old)}, which no longer holds it (killed?); "
+                            f"taking it over")
         me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(),
               "argv": " ".join(sys.argv)[:500]}
         os.ftruncate(fd, 0)
@@ -185,8 +188,7 @@ def resume_checkpoint(run_dir, from_last_good: bool = False, quiet: bool = False
             raise CheckpointError(f"{first}; the newest readable checkpoint is {p} (epoch {ck['epoch']}): pass "
                                   f"{LAST_GOOD_FLAG} to resume from it") from None
         if not quiet:
-            print(f"note: {'; '.join(broken)}; resuming from {p} (epoch {ck['epoch']}, {LAST_GOOD_FLAG})",
-                  file=sys.stderr)
+            log.warning(f"note: {'; '.join(broken)}; resuming from {p} (epoch {ck['epoch']}, {LAST_GOOD_FLAG})")
         return p, ck
     raise CheckpointError(f"{first}; and no readable epoch_*.pt in {ckdir} ({len(epochs)} tried): nothing to "
                           f"resume from") from None
@@ -424,8 +426,8 @@ def prepare_resume(run, ck: dict, changes: dict, cfg_dump: dict) -> None:
         cfg_dump["resume_changes"] = list(saved.get("resume_changes") or []) + [
             {"epoch": k, "changed": {key: [a, b] for key, (a, b) in changes.items()}}]
         write_config(run, cfg_dump)
-        print(f"note: {run}: resuming with " + ", ".join(f"{key} {a} -> {b}" for key, (a, b) in changes.items())
-              + f" ({OVERRIDE_FLAG})", file=sys.stderr)
+        log.warning(f"note: {run}: resuming with " + ", ".join(f"{key} {a} -> {b}" for key, (a, b) in changes.items())
+                    + f" ({OVERRIDE_FLAG})")
     trim_scalars(run / "scalars.jsonl", k)
     best = run / "checkpoints" / "best.pt"
     if "best_pt" in ck:  # the selected policy as of the checkpoint (a later one belongs to the lost epochs)

@@ -3,10 +3,12 @@ residual, each into ``<run_dir>/<stage>``) with the pipeline's resume rules."""
 
 from __future__ import annotations
 
-import sys
+import logging
 from pathlib import Path
 
 PIPELINE = ("imitator", "encoder", "residual")
+
+log = logging.getLogger(__name__)
 
 
 def parse_overrides(items) -> dict:
@@ -30,7 +32,7 @@ def train_stages(stage: str, run_dir, *, resume: bool = False, from_last_good: b
     `TrainConfig` fields (hand, task, root, preset, format, device, seed, epochs, hand_mjcf, hand_spec,
     overrides). A single stage with `resume` and no checkpoint is an error (`train` says so); the
     pipeline with `resume` skips finished stages (`train` returns their summary after checking their
-    settings), resumes interrupted ones and starts never-begun ones, and says which on stderr.
+    settings), resumes interrupted ones and starts never-begun ones, and says which (``logging``, INFO).
     `distributed` applies to the PPO stages (the encoder trains in one process)."""
     from fold_warp.rl.run_folder import run_status
     from fold_warp.rl.setup import TrainConfig
@@ -42,7 +44,7 @@ def train_stages(stage: str, run_dir, *, resume: bool = False, from_last_good: b
         st_dir = str(Path(run_dir) / st) if pipeline else str(run_dir)
         st_resume = resume
         if pipeline and resume and run_status(st_dir) == "empty":
-            print(f"{st}: {st_dir} never started: starting it", file=sys.stderr)
+            log.info(f"{st}: {st_dir} never started: starting it")
             st_resume = False
         cfg = TrainConfig(run_dir=st_dir, distributed=distributed and st != "encoder", **config)
         results[st] = train(st, cfg, resume=st_resume, progress=progress, from_last_good=from_last_good,

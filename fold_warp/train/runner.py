@@ -14,6 +14,7 @@ RNG states), so long runs can be done in 10-minute chunks.
 
 from __future__ import annotations
 
+import logging
 import random
 import time
 from dataclasses import asdict, replace
@@ -34,6 +35,8 @@ from fold_warp.rl.setup import TrainConfig, setup_run
 from fold_warp.rl.stages import STAGES, Stage, get_stage
 from fold_warp.rl.storage import Rollout
 from fold_warp.train.epoch import EpochRecord, ZeroAssistanceProbe, collect, epoch_scalars, update_norm, window_mean
+
+log = logging.getLogger(__name__)
 
 
 def _make_env(st: Stage, scene, clip, ref, preset: Preset, config):
@@ -144,8 +147,6 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
     latest.pt is an error unless `from_last_good` (then the newest readable epoch_*.pt). One
     process writes a run folder at a time (``run_folder.RunLock``).
     """
-    import sys
-
     st = get_stage(stage)
     device_type = _check_device(config.device)
     if config.distributed:
@@ -184,9 +185,9 @@ def train(stage: str, config: TrainConfig, resume: bool = False, progress: bool 
     cleaned = False
     try:
         if main and finished is not None:
-            print(f"{stage}: {run} finished ({finished.get('epochs')} epochs): nothing to do", file=sys.stderr)
+            log.info(f"{stage}: {run} finished ({finished.get('epochs')} epochs): nothing to do")
         elif main and ck is not None:
-            print(f"{stage}: resuming {run} from {Path(ck['_path']).name} (epoch {ck['epoch']})", file=sys.stderr)
+            log.info(f"{stage}: resuming {run} from {Path(ck['_path']).name} (epoch {ck['epoch']})")
             RF.prepare_resume(run, ck, changes, cfg_dump)
         elif main:
             if st.trainer == "ppo":

@@ -11,6 +11,7 @@ comparison (its own sequences and the ``chord`` preset).
 
 from __future__ import annotations
 
+import logging
 import os
 import subprocess
 import sys
@@ -21,6 +22,12 @@ from fold_warp.rl.preset import Preset
 from fold_warp.rl.setup import TrainConfig
 from fold_warp.rl.stages import METHODS, STAGES
 from fold_warp.train.runner import train
+
+log = logging.getLogger(__name__)
+
+# a cell's process: the library's messages on its stderr at the parent's level (the CLI's --quiet / --verbose)
+_LOGGING = ("import logging; _h = logging.StreamHandler(); _h.setFormatter(logging.Formatter('%(message)s')); "
+            "logging.getLogger('fold_warp').addHandler(_h); logging.getLogger('fold_warp').setLevel({level}); ")
 
 
 def load_grid(path) -> dict:
@@ -75,7 +82,7 @@ def run_cell(hand, task, stages, grid, root, device, seed=0) -> dict:
 def sweep(grid_path, root, device=None, parallel: int = 1, gpus=None, evaluate: bool = True, report_dir=None,
           builtin_object: bool = False) -> dict:
     """Train the grid's cells (finished stages skipped, interrupted ones resumed), then evaluate and report.
-    A task whose clip or object model the demo root lacks is skipped, one line on stderr each, before
+    A task whose clip or object model the demo root lacks is skipped, one warning each (``logging``), before
     anything trains (``data.source.unavailable``); `builtin_object` (or the grid's ``builtin_object``)
     takes the built-in object where the root has no model of it."""
     from fold_warp.data.source import unavailable
@@ -86,7 +93,7 @@ def sweep(grid_path, root, device=None, parallel: int = 1, gpus=None, evaluate: 
     stages = cell_stages(grid)
     gone = unavailable(grid["tasks"], root, grid.get("format") or None, bool(grid.get("builtin_object", False)))
     for t, why in gone.items():
-        print(f"sweep: skipping {t}: {why}", file=sys.stderr)
+        log.warning(f"sweep: skipping {t}: {why}")
     status = {f"{h}/{t}": f"missing: {gone[t]}" for h in grid["hands"] for t in grid["tasks"] if t in gone}
     cells = [(h, t) for h in grid["hands"] for t in grid["tasks"] if t not in gone]
     if parallel <= 1:
@@ -97,7 +104,8 @@ def sweep(grid_path, root, device=None, parallel: int = 1, gpus=None, evaluate: 
         procs = []
         for i, (h, t) in enumerate(cells):
             env = dict(os.environ, CUDA_VISIBLE_DEVICES=gpus[i % len(gpus)])
-            code = ("import sys, json; from fold_warp.train.sweep import load_grid, run_cell, cell_stages; "
+            code = (_LOGGING.format(level=logging.getLogger("fold_warp").getEffectiveLevel()) +
+                    "import sys, json; from fold_warp.train.sweep import load_grid, run_cell, cell_stages; "
                     f"g = load_grid({str(grid_path)!r}); g['builtin_object'] = {bool(grid.get('builtin_object'))!r}; "
                     f"print(json.dumps(run_cell({h!r}, {t!r}, cell_stages(g), g, {str(root)!r}, "
                     f"{device!r})))")
