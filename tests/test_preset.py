@@ -157,7 +157,7 @@ def test_an_encoder_of_another_width_is_refused(latent32, tmp_path):
                                       encoder_run=str(base / "encoder"), **{**kw, "overrides": ov}), progress=False)
 
 
-def test_a_run_recorded_before_the_typed_preset_resumes_with_equal_settings(latent32, tmp_path, capsys):
+def test_a_run_recorded_before_the_typed_preset_resumes_with_equal_settings(latent32, tmp_path, caplog):
     """The imitator run's config.yaml rewritten as the untyped record: a resume with the same
     settings finds nothing changed (finished: nothing to do); a changed one names the key."""
     import shutil
@@ -172,8 +172,9 @@ def test_a_run_recorded_before_the_typed_preset_resumes_with_equal_settings(late
     cfg["preset"] = _untyped_record(kw["overrides"])
     assert cfg["preset"]["encoder"]["latent_dim"] == 32 and "voc" not in cfg["preset"]
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    caplog.set_level("INFO", logger="fold_warp")
     summary = train("imitator", TrainConfig(run_dir=str(run), epochs=1, **kw), resume=True, progress=False)
-    assert "nothing to do" in capsys.readouterr().err and summary["epochs"] == 1
+    assert "nothing to do" in caplog.text and summary["epochs"] == 1  # logged (the CLI prints it on stderr)
     ov = {**kw["overrides"], "ppo.lr": 1e-3}
     with pytest.raises(ConfigMismatchError, match=r"ppo.lr 0.0003 -> 0.001") as e:
         train("imitator", TrainConfig(run_dir=str(run), epochs=1, **{**kw, "overrides": ov}), resume=True,
