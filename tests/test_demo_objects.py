@@ -251,7 +251,7 @@ def test_synthetic_arctic_root_uses_builtin_then_template(tmp_path, monkeypatch)
     assert len(list((tmp_path / "cache" / "convex").glob("*.npz"))) == 2
     lo, hi = o.alpha_range
     assert lo <= clip2.articulation.min() and clip2.articulation.max() < hi
-    from fold_warp.data.arctic import load_vtemplate
+    from fold_warp.assets.templates import load_vtemplate
 
     parts = load_vtemplate(tpl)
     a = o.sample_anchors(200, 0)

@@ -9,7 +9,7 @@ so its qpos is alpha):
   ``{top,bottom}_watertight_tiny.obj`` (metres, object frame) and ``decomp/`` (convex pieces of
   each part, listed by ``decomp/<obj>_decomp.urdf`` or named ``<part mesh stem>_part<k>.obj``);
 - an ARCTIC template folder ``meta/object_vtemplates/<obj>/``: ``mesh.obj`` (mm) + ``parts.json``
-  (per-vertex labels, 0 = top), read by `fold_warp.data.arctic.load_vtemplate`.
+  (per-vertex labels, 0 = top), read by `fold_warp.assets.templates.load_vtemplate`.
 
 Units are judged on the object as a whole (both part meshes together: a part may be a few
 millimetres across, a hand-held object may not). Collision uses convex pieces only (MuJoCo-Warp:
@@ -37,7 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from fold_warp.assets.objects import PART_BOTTOM, PART_NAMES, PART_TOP, Anchors, ArticulatedObject, add_hinged_pair
-from fold_warp.errors import AssetError
+from fold_warp.assets.templates import load_vtemplate
+from fold_warp.errors import AssetError, DataError
 
 ALPHA_MARGIN = 0.05  # rad above the data's largest articulation (and below its smallest when negative)
 DEFAULT_DENSITY = 500.0  # kg/m^3 when the model gives no mass (ARCTIC's objects are hollow household items)
@@ -528,9 +529,6 @@ def load_dexmachina_object(folder: str | Path, alpha_data=None, density: float =
 def load_template_object(folder: str | Path, alpha_data=None, density: float = DEFAULT_DENSITY) -> DemoObject:
     """The object of an ARCTIC template folder (``mesh.obj`` mm + ``parts.json``, or top/bottom.obj);
     ``object_params.json`` may give ``alpha_range_rad`` and ``mass_kg``."""
-    from fold_warp.data.arctic import load_vtemplate
-    from fold_warp.errors import DataError
-
     folder = Path(folder)
     try:
         meshes = load_vtemplate(folder)

@@ -1,6 +1,7 @@
 """Demonstrations: the Demo record, ARCTIC/DexMachina loaders, the synthetic generator, clips."""
 
-from fold_warp.data.arctic import load_arctic, load_vtemplate
+from fold_warp.assets.templates import load_vtemplate
+from fold_warp.data.arctic import load_arctic
 from fold_warp.data.demo import Demo, HandTrack
 from fold_warp.data.dexmachina import load_dexmachina
 from fold_warp.errors import DataError

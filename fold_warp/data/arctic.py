@@ -1,4 +1,5 @@
-"""ARCTIC loaders: raw sequences (object + MANO parameters), processed world joints, object templates.
+"""ARCTIC loaders: raw sequences (object + MANO parameters), processed world joints (the object
+templates are read by `fold_warp.assets.templates`).
 
 No ARCTIC or MANO file ships with fold_warp; point these at your own copy of the dataset (or at
 the output of ``fold-warp demo synth``, which writes the same layout).
@@ -6,13 +7,14 @@ the output of ``fold-warp demo synth``, which writes the same layout).
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from fold_warp.data.demo import SIDES, Demo, HandTrack, check_array, check_millimetres, wrist_frames_from_joints
+from fold_warp.assets.templates import check_millimetres, load_vtemplate
+from fold_warp.data.demo import (SIDES, Demo, HandTrack, check_array, get_key, load_npy, need_file,
+                                 wrist_frames_from_joints)
 from fold_warp.errors import DataError
 
 # Our wrist frame = R(MANO global orientation) @ MANO_TO_HAND[side]: the hand-frame axes (x thumb,
@@ -26,74 +28,16 @@ MANO_TO_HAND = {
 MANO_TIP_VERTICES = (745, 317, 444, 556, 673)
 
 
-def _need(path: Path, what: str) -> Path:
-    if not path.exists():
-        raise DataError(f"{what}: file not found: {path}")
-    return path
-
-
-def _load_npy(path: Path, what: str, pickled: bool):
+def parse_sequence(seq: str):
+    """'s01/box_use_01' -> ('s01', 'box', 'use', 1)."""
     try:
-        obj = np.load(path, allow_pickle=pickled)
-    except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
-        raise DataError(f"{what}: cannot read {path}: {e}") from e
-    if pickled:
-        if not (isinstance(obj, np.ndarray) and obj.dtype == object and obj.shape == ()):
-            raise DataError(f"{what}: {path} should hold a pickled dict (np.save of a dict)")
-        obj = obj.item()
-        if not isinstance(obj, dict):
-            raise DataError(f"{what}: {path} holds a {type(obj).__name__}, expected a dict")
-    return obj
-
-
-def _get(d: dict, key: str, path: Path):
-    if key not in d:
-        raise DataError(f"{path}: missing key {key!r} (has {sorted(map(str, d))})")
-    return d[key]
-
-
-def load_vtemplate(folder: str | Path) -> dict:
-    """Part meshes (metres, canonical frame) from an ARCTIC object template folder (mm files):
-    ``mesh.obj`` + ``parts.json`` (per vertex, 0 = top = articulated), else ``top.obj``/``bottom.obj``."""
-    import trimesh
-
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise DataError(f"object template folder not found: {folder}")
-
-    def read(p):
-        try:
-            m = trimesh.load(p, process=False, force="mesh")
-        except Exception as e:  # noqa: BLE001
-            raise DataError(f"cannot read mesh {p}: {e}") from e
-        return np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64)
-
-    mesh, parts_json = folder / "mesh.obj", folder / "parts.json"
-    if mesh.exists() and parts_json.exists():
-        v, f = read(mesh)
-        try:
-            parts = np.asarray(json.loads(parts_json.read_text()), dtype=np.int64).reshape(-1)
-        except (ValueError, TypeError) as e:
-            raise DataError(f"{parts_json}: expected a JSON list of per-vertex part ids (0 top, 1 bottom): {e}") from e
-        if len(parts) != len(v):
-            raise DataError(f"{parts_json}: {len(parts)} part ids for {len(v)} vertices of {mesh}")
-        out = {}
-        for pid, name in ((0, "top"), (1, "bottom")):
-            keep = (parts[f] == pid).all(axis=1)
-            used = np.unique(f[keep])
-            remap = -np.ones(len(v), np.int64)
-            remap[used] = np.arange(len(used))
-            out[name] = (v[used], remap[f[keep]])
-            if not len(used):
-                raise DataError(f"{parts_json}: no vertex labelled {pid} ({name})")
-    elif (folder / "top.obj").exists() and (folder / "bottom.obj").exists():
-        out = {name: read(folder / f"{name}.obj") for name in ("top", "bottom")}
-    else:
-        raise DataError(f"object template {folder}: needs mesh.obj + parts.json, or top.obj + bottom.obj")
-    for name, (v, f) in out.items():
-        check_millimetres(f"object template {folder} ({name} part)", v)
-        out[name] = (v / 1000.0, f)
-    return out
+        sid, rest = seq.split("/")
+        obj, kind, num = rest.rsplit("_", 2)
+        if not (sid.startswith("s") and kind in ("use", "grab")):
+            raise ValueError
+        return sid, obj, kind, int(num)
+    except ValueError:
+        raise DataError(f"sequence {seq!r}: expected 'sNN/<object>_<use|grab>_NN', e.g. 's01/box_use_01'") from None
 
 
 def load_arctic(root: str | Path, seq: str, mano_dir: str | Path | None = None,
@@ -107,15 +51,13 @@ def load_arctic(root: str | Path, seq: str, mano_dir: str | Path | None = None,
     """
     from scipy.spatial.transform import Rotation
 
-    from fold_warp.data.synthetic import parse_sequence
-
     root = Path(root)
     if not root.is_dir():
         raise DataError(f"ARCTIC root folder not found: {root}")
     sid, obj_name, _, _ = parse_sequence(seq)
     name = seq.split("/")[1]
-    obj_path = _need(root / "raw_seqs" / sid / f"{name}.object.npy", f"ARCTIC sequence {seq}")
-    arr = check_array(f"{obj_path}", _load_npy(obj_path, f"ARCTIC sequence {seq}", False), (None, 7))
+    obj_path = need_file(root / "raw_seqs" / sid / f"{name}.object.npy", f"ARCTIC sequence {seq}")
+    arr = check_array(f"{obj_path}", load_npy(obj_path, f"ARCTIC sequence {seq}", False), (None, 7))
     T = len(arr)
     check_millimetres(f"{obj_path} (translation, columns 4-6)", arr[:, 4:7])
     alpha = arr[:, 0]
@@ -123,24 +65,24 @@ def load_arctic(root: str | Path, seq: str, mano_dir: str | Path | None = None,
     quat = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], 1)
     pos = arr[:, 4:7] / 1000.0
 
-    mano_path = _need(root / "raw_seqs" / sid / f"{name}.mano.npy", f"ARCTIC sequence {seq}")
-    mano = _load_npy(mano_path, f"ARCTIC sequence {seq}", True)
+    mano_path = need_file(root / "raw_seqs" / sid / f"{name}.mano.npy", f"ARCTIC sequence {seq}")
+    mano = load_npy(mano_path, f"ARCTIC sequence {seq}", True)
     hands, notes = {}, []
     for side in SIDES:
-        h = _get(mano, side, mano_path)
-        rot = check_array(f"{mano_path} [{side}][rot]", _get(h, "rot", mano_path), (T, 3))
-        trans = check_array(f"{mano_path} [{side}][trans]", _get(h, "trans", mano_path), (T, 3))
+        h = get_key(mano, side, mano_path)
+        rot = check_array(f"{mano_path} [{side}][rot]", get_key(h, "rot", mano_path), (T, 3))
+        trans = check_array(f"{mano_path} [{side}][trans]", get_key(h, "trans", mano_path), (T, 3))
         hands[side] = HandTrack(wrist_pos=trans, wrist_rot=Rotation.from_rotvec(rot).as_matrix() @ MANO_TO_HAND[side])
 
     if processed_dir is None and (root / "processed" / "seqs").is_dir():
         processed_dir = root / "processed" / "seqs"
     world_contacts = {}
     if processed_dir is not None:
-        ppath = _need(Path(processed_dir) / sid / f"{name}.npy", f"processed joints of {seq}")
-        proc = _load_npy(ppath, f"processed joints of {seq}", True)
-        wc = _get(proc, "world_coord", ppath)
+        ppath = need_file(Path(processed_dir) / sid / f"{name}.npy", f"processed joints of {seq}")
+        proc = load_npy(ppath, f"processed joints of {seq}", True)
+        wc = get_key(proc, "world_coord", ppath)
         for side in SIDES:
-            j = check_array(f"{ppath} world_coord[joints.{side}]", _get(wc, f"joints.{side}", ppath), (None, 21, 3))
+            j = check_array(f"{ppath} world_coord[joints.{side}]", get_key(wc, f"joints.{side}", ppath), (None, 21, 3))
             if len(j) != T:
                 raise DataError(f"{ppath}: joints.{side} has {len(j)} frames but {obj_path} has {T}")
             hands[side] = HandTrack(wrist_pos=j[:, 0].copy(), wrist_rot=wrist_frames_from_joints(j), joints=j)
@@ -148,7 +90,7 @@ def load_arctic(root: str | Path, seq: str, mano_dir: str | Path | None = None,
                 world_contacts[side] = np.asarray(wc[f"contact_links.{side}"], np.float64)
     elif mano_dir is not None:
         for side in SIDES:
-            j = mano_keypoints(mano_dir, _get(mano, side, mano_path), side)
+            j = mano_keypoints(mano_dir, get_key(mano, side, mano_path), side)
             hands[side] = HandTrack(wrist_pos=j[:, 0].copy(), wrist_rot=wrist_frames_from_joints(j), joints=j)
     else:
         msg = (f"{seq}: no finger keypoints - pass processed_dir (ARCTIC processed/seqs) or mano_dir (MANO "

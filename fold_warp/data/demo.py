@@ -17,6 +17,7 @@ A demo is one bimanual human manipulation sequence of a two-part articulated obj
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -258,9 +259,31 @@ def check_metres(what: str, x: np.ndarray, limit: float = 20.0) -> None:
                         "(divide by 1000)")
 
 
-def check_millimetres(what: str, x: np.ndarray, floor: float = 5.0) -> None:
-    """A position array claimed to be in millimetres that never leaves +-`floor` is in metres."""
-    m = float(np.abs(x).max()) if x.size else 0.0
-    if 0.0 < m < floor:
-        raise DataError(f"{what}: every value is within +-{floor} but this file stores millimetres; "
-                        f"these look like metres (max {m:.4f})")
+def need_file(path: Path, what: str) -> Path:
+    """`path` when it exists, else a DataError naming `what` (the loaders' first check of a file)."""
+    if not path.exists():
+        raise DataError(f"{what}: file not found: {path}")
+    return path
+
+
+def load_npy(path: Path, what: str, pickled: bool):
+    """The array (or, `pickled`, the dict saved with ``np.save``) in `path`; a DataError naming `what`
+    when it cannot be read or holds something else."""
+    try:
+        obj = np.load(path, allow_pickle=pickled)
+    except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
+        raise DataError(f"{what}: cannot read {path}: {e}") from e
+    if pickled:
+        if not (isinstance(obj, np.ndarray) and obj.dtype == object and obj.shape == ()):
+            raise DataError(f"{what}: {path} should hold a pickled dict (np.save of a dict)")
+        obj = obj.item()
+        if not isinstance(obj, dict):
+            raise DataError(f"{what}: {path} holds a {type(obj).__name__}, expected a dict")
+    return obj
+
+
+def get_key(d: dict, key: str, path: Path):
+    """``d[key]``, else a DataError naming the file `path` it was read from and the keys it has."""
+    if key not in d:
+        raise DataError(f"{path}: missing key {key!r} (has {sorted(map(str, d))})")
+    return d[key]

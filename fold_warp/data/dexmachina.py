@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fold_warp.data.arctic import _get, _load_npy, _need, contacts_world_to_part, load_vtemplate
-from fold_warp.data.demo import SIDES, Demo, HandTrack, check_array, check_metres, wrist_frames_from_joints
+from fold_warp.assets.templates import load_vtemplate
+from fold_warp.data.arctic import contacts_world_to_part
+from fold_warp.data.demo import (SIDES, Demo, HandTrack, check_array, check_metres, get_key, load_npy, need_file,
+                                 wrist_frames_from_joints)
 from fold_warp.errors import DataError
 
 
@@ -25,24 +27,24 @@ def load_dexmachina(path: str | Path, vtemplate_dir: str | Path | None = None, f
                     object_dir: str | Path | None = None) -> Demo:
     from scipy.spatial.transform import Rotation
 
-    path = _need(Path(path), "DexMachina clip")
-    d = _load_npy(path, "DexMachina clip", True)
-    wc, params = _get(d, "world_coord", path), _get(d, "params", path)
-    trans = check_array(f"{path} params[obj_trans]", _get(params, "obj_trans", path), (None, 3))
+    path = need_file(Path(path), "DexMachina clip")
+    d = load_npy(path, "DexMachina clip", True)
+    wc, params = get_key(d, "world_coord", path), get_key(d, "params", path)
+    trans = check_array(f"{path} params[obj_trans]", get_key(params, "obj_trans", path), (None, 3))
     T = len(trans)
     check_metres(f"{path} params[obj_trans] (DexMachina stores metres)", trans)
     if "obj_quat" in params:
         quat = check_array(f"{path} params[obj_quat]", params["obj_quat"], (T, 4))
     else:
-        aa = check_array(f"{path} params[obj_rot]", _get(params, "obj_rot", path), (T, 3))
+        aa = check_array(f"{path} params[obj_rot]", get_key(params, "obj_rot", path), (T, 3))
         xyzw = Rotation.from_rotvec(aa).as_quat()
         quat = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], 1)
-    arti = check_array(f"{path} params[obj_arti]", _get(params, "obj_arti", path), (None,)).reshape(-1)
+    arti = check_array(f"{path} params[obj_arti]", get_key(params, "obj_arti", path), (None,)).reshape(-1)
     if len(arti) != T:
         raise DataError(f"{path}: obj_arti has {len(arti)} frames, obj_trans has {T}")
     hands = {}
     for side in SIDES:
-        j = check_array(f"{path} world_coord[joints.{side}]", _get(wc, f"joints.{side}", path), (None, 21, 3))
+        j = check_array(f"{path} world_coord[joints.{side}]", get_key(wc, f"joints.{side}", path), (None, 21, 3))
         if len(j) != T:
             raise DataError(f"{path}: joints.{side} has {len(j)} frames, obj_trans has {T}")
         hands[side] = HandTrack(wrist_pos=j[:, 0].copy(), wrist_rot=wrist_frames_from_joints(j), joints=j)

@@ -80,9 +80,8 @@ class DemoSource:
     def load_demo(self, seq: str, task: str = ""):
         """The demonstration of sequence `seq` with its object's part meshes (the source's own model,
         else the built-in object where that is allowed); `task` names the asker in a missing clip's error."""
-        from fold_warp.data.arctic import load_arctic
+        from fold_warp.data.arctic import load_arctic, parse_sequence
         from fold_warp.data.dexmachina import load_dexmachina
-        from fold_warp.data.synthetic import parse_sequence
 
         if self.format == "arctic":
             return load_arctic(self.root, seq, **self.loader_kw)

@@ -33,6 +33,7 @@ import numpy as np
 
 from fold_warp.assets.objects import OBJECTS, PART_BOTTOM, PART_TOP, get_object
 from fold_warp.data import human_hand as hh
+from fold_warp.data.arctic import MANO_TO_HAND, parse_sequence
 from fold_warp.data.demo import N_LINKS, hinge_rot, wrist_frames_from_joints
 from fold_warp.errors import DataError
 from fold_warp.geometry import axis_angle_quat, mat_to_quat, quat_to_mat
@@ -53,18 +54,6 @@ def default_sequences(objects=None) -> list:
     seqs = [f"s01/{o}_use_01" for o in objects]
     seqs += [s for s in EXTRA_SEQUENCES if s.split("/")[1].split("_")[0] in objects]
     return seqs
-
-
-def parse_sequence(seq: str):
-    """'s01/box_use_01' -> ('s01', 'box', 'use', 1)."""
-    try:
-        sid, rest = seq.split("/")
-        obj, kind, num = rest.rsplit("_", 2)
-        if not (sid.startswith("s") and kind in ("use", "grab")):
-            raise ValueError
-        return sid, obj, kind, int(num)
-    except ValueError:
-        raise DataError(f"sequence {seq!r}: expected 'sNN/<object>_<use|grab>_NN', e.g. 's01/box_use_01'") from None
 
 
 def _minjerk(t, t0, t1):
@@ -386,8 +375,6 @@ def _project(obj, pts, part, h=1e-5):
 # ---------------------------------------------------------------- writing the ARCTIC layout
 def write_arctic(out: str | Path, objects=None, seed: int = 0, sequences=None, overwrite: bool = False) -> list:
     """Generate sequences (default: `default_sequences(objects)`) under `out`; returns the paths."""
-    from fold_warp.data.arctic import MANO_TO_HAND
-
     out = Path(out)
     if objects is not None:
         unknown = [o for o in objects if o not in OBJECTS]
