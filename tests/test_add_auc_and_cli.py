@@ -257,7 +257,7 @@ def test_env_check_caches_under_the_user_cache_not_the_working_directory(fake_en
 
 
 def test_unknown_task_says_where_a_task_of_ones_own_goes():
-    from fold_warp.data.clips import load_task
+    from fold_warp.data.tasks import load_task
     from fold_warp.errors import DataError
     from fold_warp.paths import configs_dir
 

@@ -70,7 +70,7 @@ def test_the_chord_preset_is_the_papers_chord_setup():
     assert c.epochs_for(STAGES["encoder"]) == 300 and "chord" not in c.bc_warmstart_stages
     # everything else is the paper preset's: PPO, the VOC schedule, the field, the encoder, the latent
     assert (c.ppo, c.voc, c.field, c.encoder, c.latent_dim) == (p.ppo, p.voc, p.field, p.encoder, 128)
-    from fold_warp.data.clips import load_task
+    from fold_warp.data.tasks import load_task
 
     for name in CHORD_TABLE:  # the five sequences are at half speed on their own too
         assert load_task(name).motion_speed == 0.5 and c.timed_task(load_task(name)).motion_speed == 0.5
@@ -82,7 +82,8 @@ def test_half_speed_at_20_hz_resamples_the_clip_with_halved_velocities():
     """motion_speed 0.5 at 20 Hz: a 1 s demo (31 frames at 30 Hz) lasts 2 s, 41 control steps 0.05 s
     apart, each 0.025 s of the demonstration; constant source velocities v, w, a give exactly v/2,
     w/2, a/2."""
-    from fold_warp.data.clips import Task, resample
+    from fold_warp.data.clips import resample
+    from fold_warp.data.tasks import Task
     from fold_warp.geometry import quat_to_mat
     from scipy.spatial.transform import Rotation
 
@@ -108,7 +109,8 @@ def test_step_counts_against_the_papers_chord_table():
     """CHORD's table: floor(D) evaluation states, D = (T - 1) (20 / 30) / 0.5 control steps; fold_warp
     keeps every control instant within the demonstration, floor(D) + 1 states, so its post-action
     frames (the metric samples) are CHORD's state count."""
-    from fold_warp.data.clips import Task, resample
+    from fold_warp.data.clips import resample
+    from fold_warp.data.tasks import Task
 
     c = Preset.load("chord")
     for name, (T, states) in CHORD_TABLE.items():

@@ -8,7 +8,8 @@ import pytest
 
 from fold_warp.data import load_arctic, load_dexmachina
 from fold_warp.data import human_hand as hh
-from fold_warp.data.clips import Task, list_tasks, load_clip, load_task, parse_task_name, resample
+from fold_warp.data.clips import load_clip, resample
+from fold_warp.data.tasks import Task, list_tasks, load_task, parse_task_name
 from fold_warp.data.demo import Demo, HandTrack, hinge_rot
 from fold_warp.data.synthetic import default_sequences, synthesize
 from fold_warp.errors import DataError

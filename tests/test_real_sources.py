@@ -189,7 +189,8 @@ def test_units_are_judged_on_the_whole_object(tmp_path):
 def _box_clip(z_lowest, name="box-0-119-s01-use_01"):
     """An in-memory clip of the built-in box whose lowest point follows `z_lowest` (T,) (30 fps)."""
     from fold_warp.assets.objects import get_object
-    from fold_warp.data.clips import Task, resample
+    from fold_warp.data.clips import resample
+    from fold_warp.data.tasks import Task
     from fold_warp.data.demo import Demo, HandTrack
 
     obj = get_object("box")
@@ -297,7 +298,8 @@ def test_missing_paper_clips_are_one_line_each():
 @pytest.mark.parametrize("task", ["ketchup-30-130-s01-use_01", "ketchup-30-330-s01-use_01", "mixer-30-200-s01-use_01",
                                   "mixer-30-330-s01-use_01"])
 def test_sample_paper_clips_resolve_on_the_real_root(task):
-    from fold_warp.data.clips import load_clip, load_task
+    from fold_warp.data.clips import load_clip
+    from fold_warp.data.tasks import load_task
 
     t = load_task(task)
     clip = load_clip(task, REAL, "dexmachina")
@@ -308,7 +310,7 @@ def test_sample_paper_clips_resolve_on_the_real_root(task):
 def test_paper_real_sweep_is_table_one():
     import yaml
 
-    from fold_warp.data.clips import load_task
+    from fold_warp.data.tasks import load_task
     from fold_warp.paths import configs_dir
     from fold_warp.rl.sweep import load_grid
 

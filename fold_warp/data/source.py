@@ -167,7 +167,7 @@ def resolve_source(root=None, format=None, task=None, builtin_object: bool = Fal
 def unavailable(tasks, root=None, format=None, builtin_object: bool = False) -> dict:
     """{task: one-line reason} for each task whose clip file or object model this source lacks,
     checked without loading a clip (a sweep's grid before its first cell trains); {} when all are there."""
-    from fold_warp.data.clips import load_task
+    from fold_warp.data.tasks import load_task
 
     out = {}
     for name in tasks:
@@ -193,7 +193,7 @@ def check_format(format: str | None, root=None, task=None) -> None:
     if not format:
         return
     if task:
-        from fold_warp.data.clips import load_task
+        from fold_warp.data.tasks import load_task
 
         t = load_task(task)
         src = resolve_source(root, None, t)
