@@ -22,13 +22,17 @@ For every control step of a clip and each hand (`pipeline.retarget`):
 Demo contacts (per human link, part frame) are mapped to robot links through the keypoint
 correspondence (`contacts`). References (`reference`) are cached as ``.npz`` keyed by the content of
 every input and the code version (`cache.input_digest`).
+
+The trajectory export's arm IK (`arm_ik.ArmIK`: a user's arm MJCF tracking the exported wrist poses)
+lives here too.
 """
 
+from fold_warp.retarget.arm_ik import ArmIK
 from fold_warp.retarget.cache import cached_retarget, input_digest, reference_path
 from fold_warp.retarget.contacts import human_link_bodies, map_contacts
 from fold_warp.retarget.kinematics import continuous_euler_xyz
 from fold_warp.retarget.pipeline import retarget, summary
 from fold_warp.retarget.reference import Reference, RetargetConfig
 
-__all__ = ["Reference", "RetargetConfig", "cached_retarget", "continuous_euler_xyz", "human_link_bodies",
+__all__ = ["ArmIK", "Reference", "RetargetConfig", "cached_retarget", "continuous_euler_xyz", "human_link_bodies",
            "input_digest", "map_contacts", "reference_path", "retarget", "summary"]
