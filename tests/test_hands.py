@@ -71,7 +71,8 @@ def test_a_finger_through_points_has_its_joints_there():
     """`_finger_through` (the inspire's fingers, from a real RH56's joint positions and axes): at zero
     pose each joint sits at its point with its hand-frame axis, the tip site at the last point; the
     thumb's yaw turns it in front of the palm and its pitch curls it towards the fingers."""
-    from fold_warp.assets.hands import TWIST, Joint, _finger_through
+    from fold_warp.assets.hand_designs import _finger_through
+    from fold_warp.assets.hands import TWIST, Joint
 
     pts = [(0.0204, 0.015, 0.0375), (0.0293, 0.0259, 0.0283), (0.0718, 0.0374, 0.0628), (0.1103, 0.0411, 0.084)]
     bend = (0.279, -0.96, 0.0)
