@@ -8,13 +8,16 @@ goes to the module a name comes from: ``from fold_warp.data import demo`` is an 
 ``fold_warp.data`` (its ``__init__``). Importing a submodule runs its package's ``__init__`` too;
 that implicit edge is left out (every package would otherwise be a circle with its own submodules).
 
-Three rules:
+Four rules:
 
 (a) no circle between files;
 (b) no circle between subpackages (``fold_warp.<name>``; a top-level module is its own);
 (c) no upward import in the layer order, lowest first (a module may import its own layer and the
     ones below it; `LAYERS` is the table, matched by the longest module-name prefix, so a single
-    module can be placed apart from its package):
+    module can be placed apart from its package);
+(d) no private name (``_name``) imported from another module (make it public where it is an API).
+
+The layer order of (c):
 
      0  base        ``fold_warp`` (the package's ``__init__``), ``kernels`` (fold_warp.kernels),
                     ``geometry``, ``errors``, ``paths``, ``console`` (plain-text formatting)
@@ -96,8 +99,9 @@ def _known(name: str, mods) -> str | None:
     return None
 
 
-def import_edges(mods=None) -> list:
-    """[(importer, imported, 'file:line')] over every import statement of ours, nested ones too."""
+def import_edges(mods=None, private: list | None = None) -> list:
+    """[(importer, imported, 'file:line')] over every import statement of ours, nested ones too;
+    `private` (a list) collects (importer, imported, 'file:line', name) of ``from x import _name``."""
     mods = _modules() if mods is None else mods
     edges = []
     for mod, path in mods.items():
@@ -118,6 +122,10 @@ def import_edges(mods=None) -> list:
                 else:
                     src = node.module or ""
                 targets = [f"{src}.{a.name}" if f"{src}.{a.name}" in mods else src for a in node.names]
+                if private is not None and _known(src, mods) not in (None, mod):
+                    private += [(mod, _known(src, mods), where(node), a.name) for a in node.names
+                                if a.name.startswith("_") and not a.name.startswith("__")
+                                and f"{src}.{a.name}" not in mods]
             for t in targets:
                 dst = _known(t, mods) if t.split(".")[0] == "fold_warp" else None
                 if dst is not None and dst != mod and (mod, dst, where(node)) not in edges:
@@ -182,8 +190,10 @@ def violations(edges=None) -> list:
     """[(importer, rule, 'file:line  a -> b')]: each edge inside a file circle, each edge (between
     files) inside a subpackage circle, each upward edge, and each module the layer table misses."""
     mods = _modules()
-    edges = import_edges(mods) if edges is None else edges
-    out = []
+    private = []
+    if edges is None:
+        edges = import_edges(mods, private)
+    out = [(a, "private name", f"{w}  {a} imports {name} from {b}") for a, b, w, name in private]
     adj = defaultdict(set)
     for a, b, _ in edges:
         adj[a].add(b)
@@ -263,14 +273,16 @@ def test_checker_reads_relative_imports(tmp_path):
     (pkg / "errors.py").write_text("")
     (pkg / "sub" / "__init__.py").write_text("from . import a\n")
     (pkg / "sub" / "a.py").write_text("from .b import x\n\n\ndef f():\n    from ..errors import E\n")
-    (pkg / "sub" / "b.py").write_text("from .. import errors\nimport fold_warp.sub.a\n")
+    (pkg / "sub" / "b.py").write_text("from .. import errors\nimport fold_warp.sub.a\nfrom .a import _f, f\n")
     mods = {"fold_warp": pkg / "__init__.py", "fold_warp.errors": pkg / "errors.py",
             "fold_warp.sub": pkg / "sub" / "__init__.py", "fold_warp.sub.a": pkg / "sub" / "a.py",
             "fold_warp.sub.b": pkg / "sub" / "b.py"}
-    got = sorted((a, b, w.rsplit(":", 1)[1]) for a, b, w in import_edges(mods))
+    private = []
+    got = sorted((a, b, w.rsplit(":", 1)[1]) for a, b, w in import_edges(mods, private))
     assert got == [("fold_warp.sub", "fold_warp.sub.a", "1"), ("fold_warp.sub.a", "fold_warp.errors", "5"),
                    ("fold_warp.sub.a", "fold_warp.sub.b", "1"), ("fold_warp.sub.b", "fold_warp.errors", "1"),
-                   ("fold_warp.sub.b", "fold_warp.sub.a", "2")]
+                   ("fold_warp.sub.b", "fold_warp.sub.a", "2"), ("fold_warp.sub.b", "fold_warp.sub.a", "3")]
+    assert [(a, b, name) for a, b, _, name in private] == [("fold_warp.sub.b", "fold_warp.sub.a", "_f")]
 
 
 if __name__ == "__main__":
