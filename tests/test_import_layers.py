@@ -20,7 +20,8 @@ Four rules:
 The layer order of (c):
 
      0  base        ``fold_warp`` (the package's ``__init__``), ``kernels`` (fold_warp.kernels),
-                    ``geometry``, ``errors``, ``paths``, ``console`` (plain-text formatting)
+                    ``geometry``, ``errors``, ``paths``, ``console`` (plain-text formatting),
+                    ``nets`` (torch network builders shared by the field encoder and the policies)
      1  assets      the robot hands and the objects as models: designs, MJCF specs, URDF/MJCF
                     loaders, mesh files and ARCTIC's object templates
      2  data        demonstrations: the Demo record, the ARCTIC/DexMachina loaders, the synthetic
@@ -30,9 +31,11 @@ The layer order of (c):
                     body-name prefix; nothing below imports it)
      5  field       force field, allocation, field encoder
      6  env         the RL environment
-     7  rl          training
+     7  rl          learning: PPO, the policies, the stages, run setup (``rl.setup``), checkpoints,
+                    run folders, the logger
      8  eval, export  evaluation; trajectory/USD/video export of a run
-     9  pipeline, profiling   the stage table over training/evaluation; timing of the components
+     9  train, profiling   orchestration above evaluation (runner, epoch, sweep, pipeline: the
+                    training loop calls evaluation); timing of the components
     10  quickstart  the end-to-end demo run
     11  cli         the `fold-warp` command
 
@@ -62,7 +65,7 @@ ROOTS = {"fold_warp": REPO / "fold_warp", "fold_warp.kernels": REPO / "kernels"}
 
 LAYERS = {
     "fold_warp": 0, "fold_warp.kernels": 0, "fold_warp.geometry": 0, "fold_warp.errors": 0,
-    "fold_warp.paths": 0, "fold_warp.console": 0,
+    "fold_warp.paths": 0, "fold_warp.console": 0, "fold_warp.nets": 0,
     "fold_warp.assets": 1,
     "fold_warp.data": 2,
     "fold_warp.sim": 3,
@@ -71,7 +74,7 @@ LAYERS = {
     "fold_warp.env": 6,
     "fold_warp.rl": 7,
     "fold_warp.eval": 8, "fold_warp.export": 8,
-    "fold_warp.pipeline": 9, "fold_warp.profiling": 9,
+    "fold_warp.train": 9, "fold_warp.profiling": 9,
     "fold_warp.quickstart": 10,
     "fold_warp.cli": 11,
 }
