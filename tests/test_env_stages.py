@@ -11,6 +11,7 @@ from fold_warp.env.actions import clamp_actions, reference_actions, write_target
 from fold_warp.env.assistance import draw_gains, feed_forward, prescribe_object
 from fold_warp.env.config import EnvConfig
 from fold_warp.env.observations import observations
+from fold_warp.env.draws import WorldDraws
 from fold_warp.env.resets import reset_state, start_frames
 from fold_warp.env.reward_terms import reward_terms
 from fold_warp.env.state import anchor_world, hand_state, object_state
@@ -320,18 +321,12 @@ def test_terminations_clip_end_failure_nan_and_overflow():
 
 # ------------------------------------------------------------------ resets
 def test_start_frames_first_or_random_within_the_clip():
-    idx = torch.tensor([1, 3])
-    draws = []
-
-    def draw(hi):
-        draws.append(hi)
-        return torch.arange(5) % hi
-
-    t0 = start_frames(EnvConfig(), 100, idx, draw)
-    assert t0.tolist() == [0, 0] and t0.dtype == torch.int32 and not draws
-    t0 = start_frames(EnvConfig(random_start=True, min_episode=97), 100, idx, draw)
-    assert draws == [3] and t0.tolist() == [1, 0]
-    assert start_frames(EnvConfig(random_start=True, min_episode=200), 100, idx, draw).tolist() == [0, 0]  # hi >= 1
+    draws = WorldDraws(seed=3, nworld=4000, device="cpu")
+    t0 = start_frames(EnvConfig(), 100, draws)
+    assert t0.tolist() == [0] * 4000 and t0.dtype == torch.int32 and int(draws.counter) == 0  # no draw
+    t0 = start_frames(EnvConfig(random_start=True, min_episode=97), 100, draws)
+    assert int(draws.counter) == 1 and set(t0.tolist()) == {0, 1, 2}  # [0, T - min_episode)
+    assert start_frames(EnvConfig(random_start=True, min_episode=200), 100, draws).tolist() == [0] * 4000  # hi >= 1
 
 
 def test_reset_state_is_the_reference_at_the_start_frame():

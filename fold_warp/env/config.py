@@ -74,6 +74,9 @@ class EnvConfig:
     """Distributed: this process simulates worlds [offset, offset + nworld) of a global batch."""
     global_nworld: int | None = None
     """Distributed: the global batch size (random draws are made for all worlds and sliced)."""
+    cuda_graph: bool = True
+    """On CUDA, capture the whole control step (torch and Warp work) as one CUDA graph after its first
+    (eager) step and replay it (``env/step_graph.py``); off, or on the CPU, the step runs eagerly."""
     field_config: dict = dc_field(default_factory=dict)
     """FieldConfig keyword arguments."""
 

@@ -14,10 +14,17 @@ over worlds. One control step, ``step(actions)``, is this sequence of stages (a 
   rewards       reward_terms.py: every term, weighted by the preset (sim/rewards.py)
   observations  observations.py: the state before any reset (what a time-out bootstraps from)
   terminations  terminations.py: clip end, tracking failure, NaN or overflow
-  resets        resets.py: finished worlds back to a start frame, on the device
+  resets        resets.py: finished worlds back to a start frame, on the device, masked: every
+                world's start state is computed and the finished ones take it (no host
+                synchronisation, so the step can be captured); the positions are then recomputed
+                for every world (what the next action and the field see is the current state)
   field         the force field and its latent for the states the next action sees (after the
                 resets, so a reset world sees its own)
-  observations  again where a world was reset or the latent is observed
+  observations  again (after the resets' kinematics, or with the latent)
+
+On CUDA with `EnvConfig.cuda_graph` the whole step (torch and Warp work, one stream) is captured once as
+a CUDA graph and replayed (``env/step_graph.py``); its first step runs eagerly (the warm-up). The CPU
+runs the same sequence eagerly.
 
 The clip's reference and the model's index tables are built once (tables.py); FoldEnv is an
 EnvTables, so they read as ``env.r_qpos``, ``env.finger_act`` ...
@@ -31,11 +38,13 @@ from fold_warp.env import state as S
 from fold_warp.env.actions import clamp_actions, reference_actions, write_targets
 from fold_warp.env.assistance import draw_gains, prescribe_object, voc_force
 from fold_warp.env.config import EnvConfig
+from fold_warp.env.draws import WorldDraws
 from fold_warp.env.observations import observations, reference_object_state
 from fold_warp.env.resets import reset_state, start_frames
 from fold_warp.env.reward_terms import reward_terms
 from fold_warp.env.tables import EnvTables, build_tables
 from fold_warp.env.terminations import Terminations
+from fold_warp.errors import SimulationError
 from fold_warp.kernels.rewards import contact_stats
 from fold_warp.sim import rewards as R
 
@@ -87,10 +96,14 @@ class FoldEnv(EnvTables):
         self.scene, self.clip, self.ref, self.config = scene, clip, reference, config
         self.device = resolve_device(device)
         self.tdev = torch.device("cuda", int(self.device.split(":")[1])) if self.device.startswith("cuda") else torch.device("cpu")
+        self.stream = None
         if self.device.startswith("cuda"):
-            # torch work on the environment's tensors goes on Warp's stream: the simulator's graph
-            # launches and the torch reads/writes around them are then ordered without syncs
-            torch.cuda.set_stream(wp.stream_to_torch(wp.get_stream(self.device)))
+            # torch and Warp work on one non-blocking stream (created by torch, wrapped for Warp): the
+            # simulator's launches and the torch reads/writes around them are ordered without syncs,
+            # and the step can be captured (torch refuses to capture on Warp's blocking streams)
+            self.stream = torch.cuda.Stream(device=self.tdev)
+            wp.set_stream(wp.stream_from_torch(self.stream), device=self.device)
+            torch.cuda.set_stream(self.stream)
         self.nworld = W = int(nworld)
         self.imitator = config.mode == "imitator"
         self.latent_in_obs = config.mode == "residual" if config.latent_in_obs is None else bool(config.latent_in_obs)
@@ -104,7 +117,12 @@ class FoldEnv(EnvTables):
                                                              or config.mode == "baseline", episode_steps=clip.n_steps)
         self.voc_kp0 = max(self.voc.config.kp, 1e-9)
         self.weights = R.REWARD_WEIGHTS["imitator" if self.imitator else config.rewards]
-        self.gen = torch.Generator(device=self.tdev).manual_seed(int(config.seed))
+        # start frames and VOC gains: counter-based draws for this process's worlds of the global batch
+        self.draws = WorldDraws(config.seed, W, self.tdev, offset=config.world_offset)
+        # the curriculum's gain bounds (kp lo/hi, kv lo/hi, force range) as a device tensor the step
+        # reads (a captured step would otherwise replay the bounds it was captured with)
+        self.gain_bounds = torch.zeros(5, device=self.tdev)
+        self._gain_bounds_host = None
         with wp.ScopedDevice(self.device):
             self.contact_tables = {k: wp.array(getattr(self, k), dtype=int) for k in ("geom_slot", "geom_side", "geom_part")}
             S_ = max(self.n_slots, 1)
@@ -141,6 +159,11 @@ class FoldEnv(EnvTables):
         self.steps = 0
         self.profile = None  # a dict: per-stage seconds are accumulated there (synchronising)
         self.nvtx = False
+        self.graph = None
+        if config.cuda_graph and self.tdev.type == "cuda":
+            from fold_warp.env.step_graph import StepGraph
+
+            self.graph = StepGraph(self)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -182,13 +205,18 @@ class FoldEnv(EnvTables):
         import warp as wp
 
         with wp.ScopedDevice(self.device):
-            return self._step(actions)
+            a = clamp_actions(actions, self.nworld, self.action_dim, self.tdev)
+            self._sync_gain_bounds()
+            out = self._step(a) if self.graph is None or self.profile is not None else self.graph(a)
+            self.steps += 1
+            return out
 
-    def _step(self, actions):
+    def _step(self, a):
+        """The control step's stages on clipped actions `a` (W, action_dim): no host synchronisation
+        (unless profiled), every piece of state updated in place (what a captured step requires)."""
         import torch
 
         mark = _Sections(self)
-        a = clamp_actions(actions, self.nworld, self.action_dim, self.tdev)
         t_next = torch.clamp(self.t.long() + 1, max=self.T - 1)
         self._actions(a, t_next)
         mark("actions")
@@ -212,17 +240,16 @@ class FoldEnv(EnvTables):
         done, info = self.terminations(self.t, self.T, info, self._torch(self.sim.bad), self._torch(self.sim.overflow_count),
                                        info["episode_length"], self.ep_terms["task"])
         mark("terminations")
-        reset = bool(done.any()) and self.config.auto_reset
-        if reset:
+        if self.config.auto_reset:
             self._reset(done)
         mark("resets")
         if self.field is not None:
             self.field.compute(timed=self.profile is not None)
             mark("field")
             if self.latent_fn is not None:
-                self.latent = self.latent_fn(self)
+                self.latent.copy_(self.latent_fn(self))
                 mark("encoder")
-        if reset or self.latent_in_obs:
+        if self.config.auto_reset or self.latent_in_obs:
             obs = self.observations()
             mark("observations")
         return obs, reward, done, info
@@ -269,7 +296,8 @@ class FoldEnv(EnvTables):
                         self.wrench_support.robot_from(contacts["acc_pos"], contacts["acc_w"], acc_nrm))
         terms, info = reward_terms(self, self.t, self.object_state(), hands, fingers, contacts, a, self.prev,
                                    self.config.imitation_points, supports)
-        self.prev = {"tips": hands.tips.clone(), "wpos": hands.wpos.clone(), "wquat": hands.wquat.clone()}
+        for k, v in (("tips", hands.tips), ("wpos", hands.wpos), ("wquat", hands.wquat)):
+            self.prev[k].copy_(v)
         return terms, info
 
     def _record_episode(self, reward, terms, info, obs) -> None:
@@ -277,7 +305,8 @@ class FoldEnv(EnvTables):
 
         self.ep_return += reward
         for k, v in terms.items():
-            self.ep_terms.setdefault(k, torch.zeros_like(v))
+            if k not in self.ep_terms:  # the first step creates them (a captured step is never the first)
+                self.ep_terms[k] = torch.zeros_like(v)
             self.ep_terms[k] += v
         info["terms"] = terms
         info["episode_length"] = (self.t - self.ep_start).clone()
@@ -286,7 +315,6 @@ class FoldEnv(EnvTables):
         info["episode_assisted"] = self.assisted.clone()
         info["episode_end"] = self.t.clone()  # the clip step each episode reached (random starts: not its length)
         info["final_obs"] = obs  # before any reset: what a time-out bootstraps from (last step's latent)
-        self.steps += 1
 
     def refresh_latent(self):
         """Compute the field and the latent for the current state (no step) and return the
@@ -297,22 +325,32 @@ class FoldEnv(EnvTables):
             if self.field is not None:
                 self.field.compute()
                 if self.latent_fn is not None:
-                    self.latent = self.latent_fn(self)
+                    self.latent.copy_(self.latent_fn(self))
             return self.observations()
 
     # ------------------------------------------------------------------ resets and VOC gains
-    def _global_draw(self, draw):
-        """A random draw for every world of the global batch, this process's slice (all worlds)."""
-        g = self.config.global_nworld or self.nworld
-        o = self.config.world_offset
-        return draw(g)[o:o + self.nworld]
-
-    def _sample_gains(self, idx) -> None:
+    def _sync_gain_bounds(self) -> None:
+        """Copy the curriculum's current gain bounds into `gain_bounds` when they changed (host side,
+        before the step: a decay, dial-back or zero reaches the next reset, captured or not)."""
         import torch
 
-        u = self._global_draw(lambda n: torch.rand(n, generator=self.gen, device=self.tdev))[idx]
-        self.kp_gain[idx], self.kv_gain[idx], self.force_range[idx] = draw_gains(self.voc.gains, u)
-        self.assisted[idx] |= (self.kp_gain[idx] > 0) | (self.kv_gain[idx] > 0)
+        g = self.voc.gains
+        vals = (float(g["kp"][0]), float(g["kp"][1]), float(g["kv"][0]), float(g["kv"][1]), float(g["force_range"]))
+        if vals != self._gain_bounds_host:
+            self.gain_bounds.copy_(torch.tensor(vals, dtype=self.gain_bounds.dtype))
+            self._gain_bounds_host = vals
+
+    def _sample_gains(self, mask) -> None:
+        """Redraw the VOC gains of the worlds in `mask` (W,) bool between the current bounds."""
+        import torch
+
+        b = self.gain_bounds
+        kp, kv, fr = draw_gains({"kp": (b[0], b[1]), "kv": (b[2], b[3]), "force_range": b[4]},
+                                self.draws.uniform(stream=1))
+        self.kp_gain.copy_(torch.where(mask, kp, self.kp_gain))
+        self.kv_gain.copy_(torch.where(mask, kv, self.kv_gain))
+        self.force_range.copy_(torch.where(mask, fr, self.force_range))
+        self.assisted |= mask & ((kp > 0) | (kv > 0))
 
     def apply_voc_gains(self) -> None:
         """Redraw every world's VOC gains within the curriculum's current bounds (after a decay,
@@ -321,42 +359,43 @@ class FoldEnv(EnvTables):
         import warp as wp
 
         with wp.ScopedDevice(self.device):
-            self._sample_gains(torch.arange(self.nworld, device=self.tdev))
+            self._sync_gain_bounds()
+            self._sample_gains(torch.ones(self.nworld, dtype=torch.bool, device=self.tdev))
 
     def reset(self, mask=None):
         """Reset the selected worlds (torch bool (W,), None = all) to their start frame, on device."""
         import warp as wp
 
         with wp.ScopedDevice(self.device):
+            self._sync_gain_bounds()
             self._reset(mask)
 
     def _reset(self, mask):
+        """Masked reset, no host synchronisation: the start state is computed for every world and the
+        worlds in `mask` (W,) bool take it; positions are recomputed for every world after it."""
         import torch
         import warp as wp
 
         if mask is None:
             mask = torch.ones(self.nworld, dtype=torch.bool, device=self.tdev)
-        idx = torch.nonzero(mask).flatten()
-        if len(idx) == 0:
-            return
-        t0 = start_frames(self.config, self.T, idx, lambda hi: self._global_draw(
-            lambda n: torch.randint(0, hi, (n,), generator=self.gen, device=self.tdev)))
-        self.t[idx] = t0
-        self.ep_start[idx] = t0
+        mask = mask.to(torch.bool)
+        t0 = torch.where(mask, start_frames(self.config, self.T, self.draws), self.t)
+        self.t.copy_(t0)
+        self.ep_start.copy_(torch.where(mask, t0, self.ep_start))
         home = (None, None) if self.hands_home is None else self.hands_home
         for k, v in zip(("qpos", "qvel", "ctrl"), reset_state(self, t0, self.scene.model.nv, *home)):
-            self._reset_views[k][idx] = v
-        m = torch.zeros(self.nworld, dtype=torch.bool, device=self.tdev)
-        m[idx] = True
-        self.sim.restore(wp.from_torch(m))
+            rv = self._reset_views[k]
+            rv.copy_(torch.where(mask[:, None], v, rv))
+        self._reset_mask = mask  # alive while the restore's launch may still read it
+        self.sim.restore(wp.from_torch(mask))
         self.sim.kinematics()
         if self.field is not None:  # a new episode's first solve starts cold, not from another episode's dual
-            self.field.reset_worlds(m)
-        self.assisted[idx] = False
-        self._sample_gains(idx)
-        self.ep_return[idx] = 0.0
+            self.field.reset_worlds(mask)
+        self.assisted &= ~mask
+        self._sample_gains(mask)
+        self.ep_return.masked_fill_(mask, 0.0)
         for v in self.ep_terms.values():
-            v[idx] = 0.0
+            v.masked_fill_(mask, 0.0)
         # the motion term's history: the reset worlds start from their new state, the others keep theirs
         h = self.hand_state()
         cur = {"tips": h.tips, "wpos": h.wpos, "wquat": h.wquat}
@@ -364,7 +403,8 @@ class FoldEnv(EnvTables):
             self.prev = {k: v.clone() for k, v in cur.items()}
         else:
             for k, v in cur.items():
-                self.prev[k][idx] = v[idx]
+                m = mask.view((-1,) + (1,) * (v.ndim - 1))
+                self.prev[k].copy_(torch.where(m, v, self.prev[k]))
 
     def reference_action(self):
         """Actions that command exactly the reference at t+1 (zero wrist offset, reference fingers)."""
@@ -383,7 +423,7 @@ class FoldEnv(EnvTables):
             out[k] = getattr(self, k).clone().cpu()
         out["ep_terms"] = {k: v.clone().cpu() for k, v in self.ep_terms.items()}
         out["prev"] = None if self.prev is None else {k: v.clone().cpu() for k, v in self.prev.items()}
-        out["gen"] = self.gen.get_state()
+        out["draws"] = self.draws.state_dict()
         out["latent"] = self.latent.clone().cpu()
         if self.field is not None:
             out["field_world_pos"] = self._torch(self.field.world_pos).clone().cpu()
@@ -392,6 +432,8 @@ class FoldEnv(EnvTables):
         return out
 
     def load_state_dict(self, s: dict) -> None:
+        if self.graph is not None:  # ep_terms and prev are replaced below: capture again
+            self.graph.invalidate()
         for k in self._SIM_FIELDS:
             self._torch(getattr(self.sim.d, k)).copy_(s[k].to(self.tdev))
         for k, v in self._reset_views.items():
@@ -400,7 +442,10 @@ class FoldEnv(EnvTables):
             getattr(self, k).copy_(s[k].to(self.tdev))
         self.ep_terms = {k: v.to(self.tdev) for k, v in s["ep_terms"].items()}
         self.prev = None if s["prev"] is None else {k: v.to(self.tdev) for k, v in s["prev"].items()}
-        self.gen.set_state(s["gen"].cpu())  # a generator's state is a CPU ByteTensor, also for CUDA
+        if "draws" not in s:
+            raise SimulationError("env state: no 'draws' counter (written before the counter-based draws "
+                                        "replaced the env's torch generator): this run cannot be resumed exactly")
+        self.draws.load_state_dict(s["draws"])
         self.voc.load_state_dict(s["voc"])
         self.latent.copy_(s["latent"].to(self.tdev))
         if self.field is not None and "field_world_pos" in s:

@@ -6,14 +6,15 @@ hands parked at home)."""
 from __future__ import annotations
 
 
-def start_frames(config, T: int, idx, draw_int):
-    """(n,) int32 start steps of the resetting worlds `idx` (n,); `draw_int(high)` draws one integer
-    in [0, high) for every world of this process (used for random starts only)."""
+def start_frames(config, T: int, draws):
+    """(W,) int32 start steps for every world (the resetting ones take theirs): the first, or with
+    `config.random_start` one drawn from `draws` (env/draws.WorldDraws) at least `min_episode` steps
+    before the end."""
     import torch
 
     if config.random_start:
-        return draw_int(max(1, T - config.min_episode))[idx].to(torch.int32)
-    return torch.zeros(len(idx), dtype=torch.int32, device=idx.device)
+        return draws.integers(max(1, T - config.min_episode), stream=0).to(torch.int32)
+    return torch.zeros(len(draws.world), dtype=torch.int32, device=draws.world.device)
 
 
 def reset_state(tables, t0, nv: int, home_qpos=None, hand_qpos=None):

@@ -40,7 +40,7 @@ class Terminations:
         if self.overflow_prev is None:
             self.overflow_prev = torch.zeros_like(overflow_count)
         overflow = overflow_count > self.overflow_prev  # overflowed during this step
-        self.overflow_prev = overflow_count.clone()
+        self.overflow_prev.copy_(overflow_count)  # in place: a captured step reads this tensor
         info["overflow"] = overflow
         if c.terminate_on_overflow:
             bad = bad | overflow

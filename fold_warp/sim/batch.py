@@ -349,7 +349,9 @@ class BatchSim:
         wp = self._wp
         with wp.ScopedDevice(self.device):
             for _ in range(n):
-                if self.use_graph:
+                if self.use_graph and not wp.get_device(self.device).is_capturing:
+                    # (inside a caller's capture, FoldEnv's step graph, the body is recorded inline:
+                    # a graph cannot be launched into a capturing stream)
                     key = self._current_key()
                     if self._graph is None or key != self._graph_key:
                         self._step_body()  # warm-up: compile kernels outside the capture

@@ -135,12 +135,13 @@ def contact_reward(acc_pos, acc_w, ref, slot_side, scale: float = 10.0, eps: flo
     both = robot_has & demo_has
     one = robot_has ^ demo_has
     r = torch.where(both, torch.exp(-scale * d), torch.where(one, torch.exp(torch.tensor(-scale)), torch.ones_like(d)))
-    out = []
-    for side in (0, 1):
-        m = slot_side == side
-        if m.any():
-            out.append(r[:, m].mean(1))  # (W, 2): per part
-    return torch.cat(out, 1).mean(1)
+    # the mean over the parts of each side's slot mean, over the sides that have slots, as masked sums
+    # (no boolean indexing: that synchronises with the host, and the step is captured as a graph)
+    w = torch.stack([slot_side == side for side in (0, 1)]).to(r.dtype)  # (2, S)
+    cnt = w.sum(1)
+    per_side = torch.einsum("wsp,ks->wkp", r, w) / cnt.clamp_min(1.0)[None, :, None]  # (W, 2 sides, 2 parts)
+    present = (cnt > 0).to(r.dtype)
+    return (per_side.mean(2) * present).sum(1) / present.sum()
 
 
 def motion_reward(tips, prev_tips, rtips, prev_rtips, wpos, prev_wpos, rwpos, prev_rwpos, wquat, prev_wquat,

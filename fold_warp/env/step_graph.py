@@ -1,0 +1,97 @@
+"""The control step as one CUDA graph: FoldEnv's stages (torch ops and Warp launches on the env's one
+stream, the simulator's physics and the force field issued inline) captured once with
+``torch.cuda.graph`` around ``wp.capture_begin(external=True)``, then replayed every step.
+
+What a captured step needs from the code it records, and FoldEnv's step keeps:
+- no host synchronisation (masked resets, solve_ex, no ``.item()`` / ``bool(tensor)``);
+- state updated in place (``copy_``, ``masked_fill_``): a tensor rebound during the capture is not
+  the one the replay reads next time;
+- values that change between replays in device tensors (the VOC's gain bounds, the draw counter),
+  not Python numbers baked into the graph;
+- no Warp graph launched inside it (the simulator and the field check ``is_capturing`` and issue
+  their launches inline).
+
+The first step after construction or `invalidate` runs eagerly (it creates the lazily built state
+and loads every kernel); the next one is captured and replayed. Outputs are copied out of the graph's
+static buffers (a caller may keep them across steps). A capture records and runs nothing, so one that
+fails leaves the state as it was: that step and the rest of the run are eager, with a warning naming
+the error (`failed`).
+"""
+
+from __future__ import annotations
+
+import logging
+
+log = logging.getLogger(__name__)
+
+
+def _clone(x):
+    import torch
+
+    if isinstance(x, torch.Tensor):
+        return x.clone()
+    if isinstance(x, dict):
+        return {k: _clone(v) for k, v in x.items()}
+    return x
+
+
+class StepGraph:
+    def __init__(self, env):
+        self.env = env
+        self.graph = None
+        self.key = None
+        self.warm = False
+        self.failed = None  # the capture's error, after which the step stays eager
+        self.replays = 0
+        self._in = self._out = None
+
+    def invalidate(self) -> None:
+        """Drop the graph (a buffer it reads was replaced): the next step runs eagerly, the one after
+        is captured again."""
+        self.graph, self.key, self.warm = None, None, False
+
+    def _key(self):
+        e = self.env
+        return (id(e.latent_fn), e.sim._current_key(), e.nworld)
+
+    def __call__(self, a):
+        e = self.env
+        if self.failed is not None:
+            return e._step(a)
+        key = self._key()
+        if self.graph is not None and key == self.key:
+            self._in.copy_(a)
+            self.graph.replay()
+            self.replays += 1
+            return _clone(self._out)
+        if not self.warm or key != self.key:  # warm-up: a real, eager step
+            self.graph, self.key, self.warm = None, key, True
+            return e._step(a)
+        try:
+            self._capture(a)
+        except Exception as err:  # noqa: BLE001 - any capture failure: eager from here on, said once
+            # a capture records and runs nothing, so the state is as it was: run this step eagerly
+            self.failed, self.graph = f"{type(err).__name__}: {err}", None
+            log.warning("the control step could not be captured as a CUDA graph (%s); running it eagerly",
+                        self.failed)
+            return e._step(a)
+        self.graph.replay()
+        self.replays += 1
+        return _clone(self._out)
+
+    def _capture(self, a) -> None:
+        import torch
+        import warp as wp
+
+        e = self.env
+        self._in = a.clone()
+        g = torch.cuda.CUDAGraph()
+        ws = wp.stream_from_torch(e.stream)
+        torch.cuda.synchronize(e.tdev)
+        with wp.ScopedStream(ws), torch.cuda.graph(g, stream=e.stream, capture_error_mode="thread_local"):
+            wp.capture_begin(stream=ws, force_module_load=False, external=True)
+            try:
+                self._out = e._step(self._in)
+            finally:
+                wp.capture_end(stream=ws)
+        self.graph = g

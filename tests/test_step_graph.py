@@ -1,0 +1,163 @@
+"""The capturable control step (issue 26): counter-based draws, masked resets without host
+synchronisation, state updated in place; on CUDA (pytest -m gpu) the captured step against the eager one
+and the eager step under torch's sync detector."""
+
+import numpy as np
+import pytest
+import torch
+
+from fold_warp.env.draws import WorldDraws, mix64
+
+MASK64 = (1 << 64) - 1
+
+
+def _splitmix_ref(x: int) -> int:
+    """splitmix64's finaliser on Python integers (the reference)."""
+    z = (x + 0x9E3779B97F4A7C15) & MASK64
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK64
+    return z ^ (z >> 31)
+
+
+def test_mix64_is_splitmix64_on_random_inputs():
+    rng = np.random.default_rng(0)
+    xs = [int(v) for v in rng.integers(0, 2**63, 200, dtype=np.int64)] + [0, 1, 2**63 - 1]
+    xs += [-(2**63), -1, -12345]  # the sign bit set: the unsigned value wraps
+    got = mix64(torch.tensor(xs, dtype=torch.int64)).tolist()
+    want = [_splitmix_ref(x & MASK64) for x in xs]
+    assert [g & MASK64 for g in got] == want
+
+
+def test_draws_are_the_global_batch_sliced_uniform_and_resumable():
+    full = WorldDraws(7, 12, "cpu")
+    a, b = WorldDraws(7, 5, "cpu"), WorldDraws(7, 7, "cpu", offset=5)
+    for stream in (0, 1, 0):
+        u = full.uniform(stream)
+        assert torch.equal(torch.cat([a.uniform(stream), b.uniform(stream)]), u)  # ranks see their slice
+    big = WorldDraws(1, 200_000, "cpu")
+    u = big.uniform()
+    assert 0.0 <= float(u.min()) and float(u.max()) < 1.0
+    assert abs(float(u.mean()) - 0.5) < 0.005 and abs(float(u.var()) - 1 / 12) < 0.002
+    n = big.integers(3)
+    assert set(n.tolist()) == {0, 1, 2} and abs(float((n == 2).float().mean()) - 1 / 3) < 0.01
+    s1, s2 = big.uniform(0), big.uniform(1)
+    assert not torch.equal(s1, s2)  # streams differ at neighbouring counters
+    st = big.state_dict()
+    nxt = big.uniform()
+    again = WorldDraws(1, 200_000, "cpu")
+    again.load_state_dict(st)
+    assert torch.equal(again.uniform(), nxt)
+    assert not torch.equal(WorldDraws(2, 100, "cpu").uniform(), WorldDraws(1, 100, "cpu").uniform())  # the seed
+    with pytest.raises(ValueError, match="high"):
+        big.integers(0)
+
+
+def test_masked_reset_touches_only_the_masked_worlds(make_env):
+    env = make_env(nworld=6, mode="baseline", field=False, random_start=True)
+    a = torch.zeros(6, env.action_dim)
+    for _ in range(4):
+        env.step(a)
+    keep = {k: getattr(env, k).clone() for k in ("t", "ep_start", "kp_gain", "ep_return")}
+    q, v = env.views["qpos"].clone(), env.views["qvel"].clone()
+    prev = {k: x.clone() for k, x in env.prev.items()}
+    mask = torch.tensor([True, False, False, True, False, True])
+    env.reset(mask)
+    t0 = env.t.long()
+    for w in range(6):
+        if mask[w]:
+            assert env.ep_start[w] == env.t[w] and float(env.ep_return[w]) == 0.0
+            assert 0 <= int(t0[w]) < max(1, env.T - env.config.min_episode)
+            np.testing.assert_array_equal(env.views["qpos"][w].numpy(), env.r_qpos[t0[w]].numpy())
+        else:
+            for k, x in keep.items():
+                assert torch.equal(getattr(env, k)[w], x[w]), k
+            assert torch.equal(env.views["qpos"][w], q[w]) and torch.equal(env.views["qvel"][w], v[w])
+            for k, x in prev.items():
+                assert torch.equal(env.prev[k][w], x[w]), k
+    h = env.hand_state()  # the reset worlds' motion history starts from their new state
+    for w in np.flatnonzero(mask.numpy()):
+        assert torch.equal(env.prev["tips"][w], h.tips[w])
+
+
+def test_gain_bounds_follow_the_curriculum_without_a_rebuild(make_env):
+    env = make_env(nworld=4, mode="baseline", field=False)
+    kp_hi = env.voc.kp_hi
+    assert float(env.gain_bounds[1]) == pytest.approx(kp_hi)
+    assert float(env.kp_gain.max()) <= kp_hi + 1e-6
+    env.voc._set_zero(0, "zero")  # the curriculum reaches zero: the next reset draws zero gains
+    env.reset(torch.tensor([True, False, True, False]))
+    assert float(env.gain_bounds[1]) == 0.0
+    assert env.kp_gain[[0, 2]].abs().max() == 0 and env.kp_gain[[1, 3]].min() > 0
+    env.apply_voc_gains()
+    assert env.kp_gain.abs().max() == 0
+
+
+def test_state_dict_round_trip_keeps_the_draws(make_env):
+    env = make_env(nworld=4, mode="baseline", field=False, random_start=True)
+    a = torch.zeros(4, env.action_dim)
+    env.step(a)
+    s = env.state_dict()
+    env.reset()
+    t_after = env.t.clone()
+    other = make_env(nworld=4, mode="baseline", field=False, random_start=True)
+    other.load_state_dict(s)
+    other.reset()
+    assert torch.equal(other.t, t_after)
+    s.pop("draws")
+    with pytest.raises(Exception, match="draws"):
+        other.load_state_dict(s)
+
+
+# ------------------------------------------------------------------ CUDA
+def _cuda_pair(env_setup, **kw):
+    from fold_warp.env import EnvConfig, FoldEnv
+
+    scene, clip, ref = env_setup
+    mk = lambda graph: FoldEnv(scene, clip, ref, 64, "cuda", EnvConfig(cuda_graph=graph, **kw))  # noqa: E731
+    return mk(True), mk(False)
+
+
+@pytest.mark.gpu
+@pytest.mark.parametrize("mode", ["residual", "baseline"])
+def test_captured_step_matches_eager_with_resets_decays_and_the_field(env_setup, mode):
+    from fold_warp.field.encoder import FieldEncoder, field_latent_fn
+
+    g_env, e_env = _cuda_pair(env_setup, mode=mode, random_start=True, term_pos=0.03, field=True)
+    torch.manual_seed(0)
+    enc = field_latent_fn(FieldEncoder().to(g_env.tdev))
+    g_env.latent_fn = e_env.latent_fn = enc
+    gen = torch.Generator(device="cuda").manual_seed(0)
+    n_done = 0
+    for k in range(40):
+        if k == 15:  # a VOC decay mid-run reaches the captured resets
+            for e in (g_env, e_env):
+                e.voc.kp_lo = e.voc.kp_hi = 0.5 * e.voc.kp_hi
+                e.voc.kv_lo = e.voc.kv_hi = 0.5 * e.voc.kv_hi
+                e.apply_voc_gains()
+        a = torch.rand((64, g_env.action_dim), generator=gen, device="cuda") * 2 - 1
+        og, rg, dg, ig = g_env.step(a)
+        oe, re_, de, ie = e_env.step(a)
+        assert torch.equal(dg, de), k
+        torch.testing.assert_close(og, oe, atol=2e-4, rtol=2e-4)
+        torch.testing.assert_close(rg, re_, atol=2e-4, rtol=2e-4)
+        torch.testing.assert_close(ig["episode_return"], ie["episode_return"], atol=2e-3, rtol=2e-4)
+        n_done += int(de.sum())
+    assert g_env.graph.failed is None and g_env.graph.replays >= 35
+    assert n_done > 0  # the sequence had resets
+    torch.testing.assert_close(g_env.latent, e_env.latent, atol=2e-4, rtol=2e-4)
+
+
+@pytest.mark.gpu
+def test_eager_step_never_synchronises_with_the_host(env_setup):
+    from fold_warp.env import EnvConfig, FoldEnv
+
+    scene, clip, ref = env_setup
+    env = FoldEnv(scene, clip, ref, 64, "cuda", EnvConfig(cuda_graph=False, mode="residual", term_pos=0.03))
+    a = torch.zeros((64, env.action_dim), device="cuda")
+    env.step(a)  # the first step builds the lazily created state
+    torch.cuda.set_sync_debug_mode("error")
+    try:
+        for _ in range(5):
+            env._step(a)
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
