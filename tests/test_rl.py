@@ -166,7 +166,10 @@ def test_short_imitator_run_beats_the_untrained_policy(tiny_train, synth_root):
     scene, clip, ref = _setup(cfg, "imitator")
 
     def score(policy):
-        env = FoldEnv(scene, clip, ref, 4, "cpu", EnvConfig(mode="imitator", field=False))
+        # from the start frames the run trained from (random starts, the run's seed): with 4 worlds the
+        # warm start sees 4 stretches of the clip, and the clip's first frames need not be among them
+        env = FoldEnv(scene, clip, ref, 4, "cpu", EnvConfig(mode="imitator", field=False, random_start=True,
+                                                             seed=cfg.seed))
         tot = 0.0
         obs = env.observations()
         for _ in range(30):
