@@ -8,7 +8,7 @@ over worlds. One control step, ``step(actions)``, is this sequence of stages (a 
   assistance    assistance.py: the VOC's generalized forces on the dynamic object (modes residual,
                 baseline)
   physics       the control step's physics steps (2 at 60 Hz, 6 at 20 Hz); mode imitator: the object
-                prescribed to the reference before each
+                prescribed to the reference before each; then the positions of the state reached
   contacts      kernels/rewards.contact_stats: per hand link and part, force-weighted contact points
                 and normals, pair forces, penetration
   rewards       reward_terms.py: every term, weighted by the preset (sim/rewards.py)
@@ -226,6 +226,9 @@ class FoldEnv(EnvTables):
                 float(-self.scene.model.opt.gravity[2]), self.voc.config.controller, self.voc.config.kv)
             mark("assistance")
         self._physics(t_next)
+        # positions of the state reached (after MuJoCo's step they describe the state before its last
+        # integration): the rewards, the observations and the terminations read this step's outcome
+        self.sim.kinematics()
         mark("physics")
         self.t += 1
         contact_stats(self.sim.m, self.sim.d, self.contact_tables, self.scene.obj_bodies["top"],
