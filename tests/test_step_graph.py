@@ -118,14 +118,16 @@ def _cuda_pair(env_setup, **kw):
 
 
 @pytest.mark.gpu
-@pytest.mark.parametrize("mode", ["residual", "baseline"])
+@pytest.mark.parametrize("mode", ["residual", "baseline", "imitator"])
 def test_captured_step_matches_eager_with_resets_decays_and_the_field(env_setup, mode):
     from fold_warp.field.encoder import FieldEncoder, field_latent_fn
 
-    g_env, e_env = _cuda_pair(env_setup, mode=mode, random_start=True, term_pos=0.03, field=True)
+    g_env, e_env = _cuda_pair(env_setup, mode=mode, random_start=True, term_pos=0.03, field=True,
+                              min_episode=5 if mode == "imitator" else 30)  # the imitator's resets: clip ends
     torch.manual_seed(0)
-    enc = field_latent_fn(FieldEncoder().to(g_env.tdev))
-    g_env.latent_fn = e_env.latent_fn = enc
+    if mode != "imitator":
+        enc = field_latent_fn(FieldEncoder().to(g_env.tdev))
+        g_env.latent_fn = e_env.latent_fn = enc
     gen = torch.Generator(device="cuda").manual_seed(0)
     n_done = 0
     for k in range(40):
