@@ -752,6 +752,7 @@ def replay_exported(run_dir, out_dir, world: int = 0, c_mujoco: bool = True) -> 
             for k in range(1, n + 1):
                 cv[0] = torch.as_tensor(ctrl[k], dtype=cv.dtype)
                 env.sim.step()
+                env.sim.kinematics()  # the positions of the state reached, as the environment records them
                 hx.append(xp[0].cpu().numpy().copy())
                 hq.append(xq[0].cpu().numpy().copy())
         out["batchsim"] = {"ctrl_max_abs_err": float(np.abs(ctrl[1:].astype(np.float32) - arr["ctrl"][world]).max()),
@@ -788,6 +789,7 @@ def replay_exported(run_dir, out_dir, world: int = 0, c_mujoco: bool = True) -> 
             d.ctrl[:] = ctrl[k]
             for _ in range(env.substeps):
                 mujoco.mj_step(m, d)
+            mujoco.mj_kinematics(m, d)
             hx.append(d.xpos.copy())
             hq.append(d.xquat.copy())
         out["c_mujoco"] = errors(np.asarray(hx), np.asarray(hq))
