@@ -115,12 +115,16 @@ class PPO:
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         total = H * n
         mb = min(c.minibatch, total)
-        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_frac": 0.0, "lr": 0.0}
+        # the statistics stay on the device (float64 sums) and are read once, after the last mini-epoch;
+        # the adaptive rate reads its mini-epoch's mean KL once per mini-epoch (one host read each)
+        keys = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
+        sums = torch.zeros(len(keys), dtype=torch.float64, device=obs.device)
+        lr_sum = 0.0
         value_fn = self.policy.value_normalised if vn is not None else self.policy.value
         count = 0
         for _ in range(c.mini_epochs):
             perm = torch.randperm(total, device=obs.device, generator=generator)
-            ep_kl, ep_n = 0.0, 0
+            ep_kl, ep_n = torch.zeros((), dtype=torch.float64, device=obs.device), 0
             for s in range(0, total - mb + 1, mb):
                 i = perm[s:s + mb]
                 d = self.policy.dist(obs[i])
@@ -144,15 +148,15 @@ class PPO:
                     kl = ((torch.exp(log_ratio) - 1.0) - log_ratio).mean()  # the k3 estimator, >= 0
                     if D.enabled():
                         kl = D.all_reduce_sum(kl) / D.world_size()
-                    stats["lr"] += self.lr
-                    stats["policy_loss"] += pol.item()
-                    stats["value_loss"] += vl.item()
-                    stats["entropy"] += ent.item()
-                    kl = kl.item()
-                    stats["approx_kl"] += kl
-                    stats["clip_frac"] += ((ratio - 1).abs() > c.clip).float().mean().item()
-                ep_kl, ep_n = ep_kl + kl, ep_n + 1
+                    clip_frac = ((ratio - 1).abs() > c.clip).float().mean()
+                    sums += torch.stack([pol.detach(), vl.detach(), ent.detach(), kl, clip_frac]).double()
+                    ep_kl += kl.double()
+                lr_sum += self.lr
+                ep_n += 1
                 count += 1
             if c.lr_schedule == "adaptive" and not critic_only and ep_n:
-                self._adapt_lr(ep_kl / ep_n)
-        return {k: v / max(count, 1) for k, v in stats.items()}
+                self._adapt_lr(float(ep_kl) / ep_n)
+        n_mb = max(count, 1)
+        stats = {k: v / n_mb for k, v in zip(keys, sums.tolist())}
+        stats["lr"] = lr_sum / n_mb
+        return stats
