@@ -74,6 +74,20 @@ class _Sections:
         self.t0 = t1
 
 
+_STREAMS = {}
+
+
+def env_stream(tdev):
+    """The non-blocking CUDA stream every FoldEnv on torch device `tdev` runs on (one per device: two
+    envs on separate streams, the training env and its probe, would race where one hands over to the
+    other)."""
+    import torch
+
+    if tdev.index not in _STREAMS:
+        _STREAMS[tdev.index] = torch.cuda.Stream(device=tdev)
+    return _STREAMS[tdev.index]
+
+
 class FoldEnv(EnvTables):
     # the state, and the kinematics the observations read (after a MuJoCo step these describe the
     # state before the last integration; restoring them instead of recomputing keeps resumes exact)
@@ -98,10 +112,14 @@ class FoldEnv(EnvTables):
         self.tdev = torch.device("cuda", int(self.device.split(":")[1])) if self.device.startswith("cuda") else torch.device("cpu")
         self.stream = None
         if self.device.startswith("cuda"):
-            # torch and Warp work on one non-blocking stream (created by torch, wrapped for Warp): the
-            # simulator's launches and the torch reads/writes around them are ordered without syncs,
-            # and the step can be captured (torch refuses to capture on Warp's blocking streams)
-            self.stream = torch.cuda.Stream(device=self.tdev)
+            # torch and Warp work on one non-blocking stream per device, shared by every env on it
+            # (created by torch, wrapped for Warp): the simulator's launches and the torch reads/writes
+            # around them are ordered without syncs, and the step can be captured (torch refuses to
+            # capture on Warp's blocking streams). Work queued before on other streams finishes first.
+            self.stream = env_stream(self.tdev)
+            if torch.cuda.current_stream(self.tdev) != self.stream:
+                wp.synchronize_device(self.device)
+                torch.cuda.synchronize(self.tdev)
             wp.set_stream(wp.stream_from_torch(self.stream), device=self.device)
             torch.cuda.set_stream(self.stream)
         self.nworld = W = int(nworld)
