@@ -175,6 +175,39 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
     ms["ppo_update_per_step"] = 1000.0 * t_upd
     field_stages = {f"field.{k}": v for k, v in env.field.stage_ms().items() if k != "total"}
     total = sum(ms.values())
+    # the whole rollout step (policy inference + env step) timed as a block, without the sections'
+    # synchronisations: eager, and with the env's step as one CUDA graph where it is captured
+    env.profile = None
+    graph, env.graph = env.graph, None
+    whole = {"eager": _rollout_step_ms(env, pol, obs, steps, device)}
+    if graph is not None:
+        env.graph = graph
+        whole["captured"] = _rollout_step_ms(env, pol, obs, steps, device)
+        whole["captured_ok"] = graph.failed is None and graph.replays > 0
+        if graph.failed:
+            whole["capture_error"] = graph.failed
+    upd = ms["ppo_update_per_step"]
     return {"hand": hand, "task": task, "nworld": nworld, "steps": steps, "device": device,
             "device_name": _device_name(device), "ms_per_control_step": ms, "field_stages_ms": field_stages,
-            "total_ms": total, "env_steps_per_s": nworld / (total / 1000.0)}
+            "total_ms": total, "env_steps_per_s": nworld / (total / 1000.0),
+            "rollout_step_ms": whole,  # policy + env, no PPO update; add ppo_update_per_step for a training step
+            "training_env_steps_per_s": {k: nworld / ((v + upd) / 1000.0) for k, v in whole.items()
+                                         if isinstance(v, float)}}
+
+
+def _rollout_step_ms(env, pol, obs, steps: int, device) -> float:
+    """ms per rollout step (sampled action + env step) over `steps` steps after two warm-up steps
+    (the step graph's warm-up and capture), synchronised only at the ends."""
+    import torch
+    import warp as wp
+
+    for _ in range(2):
+        with torch.no_grad():
+            obs, *_ = env.step(pol.act(obs))
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        with torch.no_grad():
+            obs, *_ = env.step(pol.act(obs))
+    wp.synchronize_device(device)
+    return 1000.0 * (time.perf_counter() - t0) / max(steps, 1)
