@@ -309,3 +309,19 @@ def test_dial_back_reads_the_steps_run_not_the_clip_step_reached():
     again = VOCCurriculum(200)
     again.load_state_dict(state)
     assert list(again.stats["steps"]) == list(again.stats["length"])
+
+
+def test_observation_layout_in_one_place(make_env):
+    """observation_dim / native_dim / imitator_columns describe FoldEnv's columns [native, latent,
+    imitator's view], as the policy, the trainer and the replay read them."""
+    from fold_warp.env.observations import imitator_columns, native_dim, observation_dim
+
+    plain = make_env(nworld=2, mode="residual", field=False, latent_in_obs=False)
+    n = plain.obs_dim
+    for view, latent in ((False, True), (True, True), (True, False)):
+        env = make_env(nworld=2, mode="residual", field=False, imitator_view=view, latent_in_obs=latent)
+        L = env.config.latent_dim if latent else 0
+        obs = env.observations()
+        assert obs.shape[1] == observation_dim(n, L, view) and native_dim(obs.shape[1], L, view) == n
+        want = obs[:, n + L:] if view else obs[:, :n]
+        assert torch.equal(imitator_columns(obs, n, view), want)

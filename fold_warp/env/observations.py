@@ -23,6 +23,23 @@ from fold_warp.env.state import ObjectState
 from fold_warp.sim import rewards as R
 
 
+def observation_dim(native: int, latent_dim: int, imitator_view: bool) -> int:
+    """FoldEnv's observation width: the columns are [native, latent (`latent_dim`; 0 where the latent is
+    not observed), the imitator's view of the native part (`imitator_view`)] (``FoldEnv.observations``)."""
+    return int(native) * (2 if imitator_view else 1) + int(latent_dim)
+
+
+def native_dim(obs_dim: int, latent_dim: int, imitator_view: bool) -> int:
+    """The native part's width in an observation of `obs_dim` columns (`observation_dim`'s inverse)."""
+    return (int(obs_dim) - int(latent_dim)) // (2 if imitator_view else 1)
+
+
+def imitator_columns(obs, native: int, imitator_view: bool):
+    """The frozen imitator's input in an observation (W, obs_dim): its view of the native part (the last
+    `native` columns) with `imitator_view`, else the native part itself (the first)."""
+    return obs[:, -native:] if imitator_view else obs[:, :native]
+
+
 def reference_object_state(tables, t, ep_start) -> ObjectState:
     """The object as stage 1 prescribes it at clip steps `t` (W,): the reference pose at t and the
     velocity of the step t-1 -> t it was moved by (`prescribe_object`), or step t's own at an

@@ -222,8 +222,10 @@ def replay_actions(imitator, native_dim: int):
     residual composition clips it (= a residual policy whose residual output is zero)."""
     import torch
 
+    from fold_warp.env.observations import imitator_columns
+
     def act(obs):
-        return torch.clamp(imitator.mean_action(obs[:, -native_dim:]), -1.0, 1.0)
+        return torch.clamp(imitator.mean_action(imitator_columns(obs, native_dim, True)), -1.0, 1.0)
 
     return act
 
@@ -298,7 +300,9 @@ def _replay(run, st, policy, ppath, tc, scene, clip, ref, episodes, dev, preset,
     if imitator is None:
         return {"method": "replay", "available": False, "reason": source}, {}
     env = eval_env(scene, clip, ref, episodes, dev, "residual", preset, tc.seed, env=REPLAY_VIEW)
-    native = (env.obs_dim - preset.latent_dim) // 2
+    from fold_warp.env.observations import native_dim
+
+    native = native_dim(env.obs_dim, preset.latent_dim, True)  # REPLAY_VIEW
     n_imi = int(imitator.norm.mean.shape[0])
     if n_imi != native:
         why = _mismatch(f"the imitator {ipath}", n_imi, native, "residual (native part)", tc, tc.preset)

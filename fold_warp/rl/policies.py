@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from fold_warp.env import LATENT_DIM
+from fold_warp.env.observations import imitator_columns, observation_dim
 from fold_warp.rl.modules import ActorCritic
 
 
@@ -39,7 +40,7 @@ class ResidualPolicy(ActorCritic):
             p.requires_grad_(False)
         imitator.norm.frozen = True
         native_dim = int(imitator.norm.mean.shape[0])
-        expected = native_dim * (2 if imitator_view else 1) + latent_dim
+        expected = observation_dim(native_dim, latent_dim, imitator_view)
         if obs_dim != expected:
             raise ValueError(f"residual policy: {obs_dim} observations, expected {expected} (native "
                              f"{native_dim} + latent {latent_dim}" + (" + the imitator's view" if imitator_view
@@ -55,14 +56,14 @@ class ResidualPolicy(ActorCritic):
 
     @property
     def obs_dim(self) -> int:
-        return self.native_dim * (2 if self.imitator_view else 1) + self.latent_dim
+        return observation_dim(self.native_dim, self.latent_dim, self.imitator_view)
 
     def _inputs(self, obs):
         return obs[:, :self.native_dim + (self.latent_dim if self.use_latent else 0)]
 
     def imitator_obs(self, obs):
         """The imitator's input: its view of the native observation (or the native part itself)."""
-        return obs[:, -self.native_dim:] if self.imitator_view else obs[:, :self.native_dim]
+        return imitator_columns(obs, self.native_dim, self.imitator_view)
 
     def base_action(self, obs):
         """The frozen imitator's action mean, clipped to [-1, 1] (the replay's action)."""

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fold_warp.env.observations import native_dim
 from fold_warp.errors import TrainError
 from fold_warp.rl import checkpoint as C
 from fold_warp.rl import distributed as D
@@ -85,7 +86,7 @@ def _build_policy(st: Stage, env, obs_dim: int, act_dim: int, ppo_cfg, preset: P
         imit = Path(config.imitator_run) if config.imitator_run else run.parent / "imitator"
         imitator = C.load_policy(imit / "checkpoints" / "policy.pt", dev)
         view = bool(env.config.imitator_view)
-        native = (obs_dim - preset.latent_dim) // (2 if view else 1)
+        native = native_dim(obs_dim, preset.latent_dim, view)
         if imitator.norm.mean.shape[0] != native:
             raise TrainError(f"imitator {imit} expects {imitator.norm.mean.shape[0]} observations, this "
                              f"environment gives {native}: different hand or task?")
