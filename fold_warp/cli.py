@@ -123,7 +123,7 @@ def cmd_demo_plot(args):
 
 
 def cmd_demo_tasks(args):
-    from fold_warp.data.clips import list_tasks
+    from fold_warp.data.tasks import list_tasks
 
     tasks = [t.to_dict() for t in list_tasks()]
     if args.json:

@@ -19,7 +19,7 @@ def field_setup(hand: str = "allegro", task: str = "box-30-230-s01-use_01", nanc
                 root: str | Path | None = None, seed: int = 0, progress: bool = False, format: str | None = None):
     """(scene, clip, reference) for the profiling states; synthesises the demo when neither `root`
     nor the task YAML names a demo source."""
-    from fold_warp.data.clips import load_task
+    from fold_warp.data.tasks import load_task
     from fold_warp.data.synthetic import write_arctic
     from fold_warp.retarget import retarget
     from fold_warp.sim.scene import load_task_scene

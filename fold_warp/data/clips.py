@@ -18,9 +18,7 @@ import numpy as np
 
 from fold_warp.data.demo import SIDES, Demo
 from fold_warp.data.source import resolve_source
-# Task and load_task are this module's own inputs; list_tasks stays importable from here for
-# `fold_warp.cli` (issue 28: to be imported from fold_warp.data.tasks)
-from fold_warp.data.tasks import Task, list_tasks, load_task  # noqa: F401
+from fold_warp.data.tasks import Task, load_task
 from fold_warp.errors import DataError
 
 

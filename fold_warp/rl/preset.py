@@ -139,7 +139,7 @@ class Preset:
         return out
 
     def timed_task(self, task):
-        """`task` (a ``data.clips.Task``) at this preset's motion speed (null: as it is)."""
+        """`task` (a ``data.tasks.Task``) at this preset's motion speed (null: as it is)."""
         return task if self.motion_speed is None else dataclasses.replace(task, motion_speed=self.motion_speed)
 
     def env_config(self, stage_env: dict | None = None, **settings) -> EnvConfig:

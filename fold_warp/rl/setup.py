@@ -36,7 +36,7 @@ class TrainConfig:
 def setup_run(config: TrainConfig, stage: str, preset=None):
     """(scene, clip, reference) of the run: the clip at `preset`'s control rate and motion speed (a
     Preset or a config.yaml preset mapping; None: the defaults, 60 Hz at the task's speed)."""
-    from fold_warp.data.clips import load_task
+    from fold_warp.data.tasks import load_task
     from fold_warp.retarget import cached_retarget
     from fold_warp.sim.scene import load_task_scene
 

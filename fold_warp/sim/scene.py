@@ -377,7 +377,8 @@ def load_task_scene(task, root=None, format: str | None = None, hand: str = "all
     source's own model (else built in where allowed), the support under the clip's lowest resting
     pose; the one place retargeting, the environment, training, evaluation and profiling get them
     from. `loader_kw`: the loader's options and ``builtin_object`` (`fold_warp.data.source`)."""
-    from fold_warp.data.clips import Task, load_task, make_clip
+    from fold_warp.data.clips import make_clip
+    from fold_warp.data.tasks import Task, load_task
     from fold_warp.data.source import resolve_source
 
     task = task if isinstance(task, Task) else load_task(task)
