@@ -71,9 +71,8 @@ class EnvConfig:
     seed: int = 0
     """Seed of the env's random generator (start frames, VOC gains)."""
     world_offset: int = 0
-    """Distributed: this process simulates worlds [offset, offset + nworld) of a global batch."""
-    global_nworld: int | None = None
-    """Distributed: the global batch size (random draws are made for all worlds and sliced)."""
+    """Distributed: this process simulates worlds [offset, offset + nworld) of a global batch (its
+    random draws are those of its worlds' global indices, ``env/draws.py``)."""
     cuda_graph: bool = True
     """On CUDA, capture the whole control step (torch and Warp work) as one CUDA graph after its first
     (eager) step and replay it (``env/step_graph.py``); off, or on the CPU, the step runs eagerly."""

@@ -38,7 +38,7 @@ from fold_warp.sim.voc import VOCConfig
 
 # EnvConfig fields a stage or the evaluation sets itself (rl.stages, eval.evaluate.eval_env): not preset keys
 ENV_STAGE_KEYS = ("mode", "rewards", "random_start", "early_termination", "field", "terminate_on_overflow",
-                  "auto_reset", "latent_in_obs", "latent_dim", "seed", "world_offset", "global_nworld",
+                  "auto_reset", "latent_in_obs", "latent_dim", "seed", "world_offset",
                   "field_config", "imitator_view")
 
 

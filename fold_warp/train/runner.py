@@ -51,7 +51,7 @@ def _make_env(st: Stage, scene, clip, ref, preset: Preset, config):
     local = n // K
     env_cfg = preset.env_config(st.env, mode=st.mode, rewards=st.rewards, random_start=True, field=st.field,
                                 seed=config.seed, latent_in_obs=st.latent_source(preset) != "none",
-                                world_offset=r * local, global_nworld=n)
+                                world_offset=r * local)
     voc = VOCCurriculum(clip.demo.T, replace(preset.voc), enabled=st.voc, episode_steps=clip.n_steps)
     if preset.forced_zero_epoch is not None:
         voc.forced_zero = preset.forced_zero_epoch
