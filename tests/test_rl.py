@@ -224,3 +224,47 @@ def test_evaluation_records_every_frame_and_prescribed_object_tracks(tiny_train)
     np.testing.assert_allclose(z["pos"][0], z["ref_pos"], atol=1e-3)
     out = export_run(base / "evalrun", base / "r.usda", worlds=(0,), frames=(0, 10))
     assert out.exists() and out.stat().st_size > 1000
+
+
+def _pool_reference(h, mag, part):
+    """The encoder's pooling in its masked form (NumPy): per selection (all, part 0, part 1) the mean,
+    the max (-1e4 where empty) and the magnitude-weighted mean (the mean where the weights sum to ~0)."""
+    out = []
+    for sel in (None, 0, 1):
+        m = np.ones(part.shape) if sel is None else (part == sel).astype(np.float64)
+        cnt = max(m.sum(), 1.0)
+        mean = (h * m[None, :, None]).sum(1) / cnt
+        mx = np.where(m[None, :, None] > 0, h, -1e4).max(1)
+        w = mag * m[None]
+        ws = w.sum(1, keepdims=True)
+        wmean = np.where(ws > 1e-9, (h * w[..., None]).sum(1) / np.maximum(ws, 1e-9), mean)
+        out += [mean, mx, wmean]
+    return np.concatenate(out, -1)
+
+
+@pytest.mark.parametrize("layout", ["contiguous", "shuffled", "one part empty"])
+def test_encoder_pooling_matches_the_masked_reference(layout):
+    """The pooling by views / gathers and a batched matmul equals the masked form on random fields,
+    whatever the parts' layout (the anchor sampler's contiguous parts, a shuffled order, a part without
+    anchors); the encoder's latent through the same head."""
+    from fold_warp.field.encoder import FieldEncoder
+
+    rng = np.random.default_rng(7)
+    B, N = 5, 37
+    part = {"contiguous": (np.arange(N) >= 15), "shuffled": rng.permutation(np.arange(N) >= 15),
+            "one part empty": np.zeros(N, bool)}[layout].astype(np.int64)
+    pos, nrm = rng.normal(0, 0.05, (B, N, 3)), rng.normal(0, 1, (B, N, 3))
+    active = rng.random((B, N)) < 0.4
+    force = rng.normal(0, 5, (B, N, 3)) * active[..., None]
+    force[0] = 0.0  # a sample without force: the weighted mean falls back to the mean
+    t = lambda x, dt=torch.float32: torch.as_tensor(x, dtype=dt)  # noqa: E731
+    torch.manual_seed(0)
+    enc = FieldEncoder(16, hidden=8)
+    with torch.no_grad():
+        pt = t(part, torch.long)
+        h, mag, _ = enc._features(t(pos), t(nrm), t(force), t(active, torch.bool), pt)
+        ref = _pool_reference(h.double().numpy(), mag.double().numpy(), part)
+        z = enc(t(pos), t(nrm), t(force), t(active, torch.bool), pt)
+        z_ref = enc.head(torch.as_tensor(ref, dtype=torch.float32))
+    np.testing.assert_allclose(z.numpy(), z_ref.numpy(), rtol=1e-5, atol=1e-5)
+    assert enc._sel_cache[0] is pt  # computed once for this part tensor

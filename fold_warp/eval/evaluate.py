@@ -267,7 +267,7 @@ def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field
         if n_pol != n_env:
             raise FoldError(f"{ppath}: " + _mismatch("the policy", n_pol, n_env, mode, tc, tc.preset))
         if latent == "encoder":
-            env.latent_fn = field_latent_fn(_encoder(run, tc, stage, env.tdev, preset.latent_dim))
+            env.latent_fn = field_latent_fn(_encoder(run, tc, stage, env.tdev, preset.latent_dim), preset.encoder_bf16)
         arr = rollout(env, lambda o: policy.act(o, deterministic=True), n, record_field)
         health = sim_health(env)
         rollouts, agg, frames = score(arr, clip, parts, keys)

@@ -39,16 +39,41 @@ class FieldEncoder(nn.Module):
         """pos/nrm/force (B, N, 3), active (B, N) bool, part (N,) long -> latent (B, latent_dim)."""
         h, mag, _ = self._features(pos, nrm, force, active, part)
         pooled = []
-        for sel in (None, 0, 1):
-            m = torch.ones_like(mag) if sel is None else (part == sel).float().expand_as(mag)
-            cnt = m.sum(1, keepdim=True).clamp_min(1.0)
-            mean = (h * m[..., None]).sum(1) / cnt
-            mx = torch.where(m[..., None] > 0, h, torch.full_like(h, -1e4)).max(1).values
-            w = mag * m
-            ws = w.sum(1, keepdim=True)
-            wmean = torch.where(ws > 1e-9, (h * w[..., None]).sum(1) / ws.clamp_min(1e-9), mean)
-            pooled += [mean, mx, wmean]
+        for sel in self._selections(part):
+            pooled += self._pool(h if sel is None else sel(h), mag if sel is None else sel(mag))
         return self.head(torch.cat(pooled, -1))
+
+    @staticmethod
+    def _pool(h, w):
+        """Mean, max and `w`-weighted mean (the mean where the weights sum to ~0) of the anchors `h`
+        (B, n, H) of one selection; n = 0 gives 0, -1e4 and 0 (the masked form's values)."""
+        if h.shape[1] == 0:
+            z = h.new_zeros(h.shape[0], h.shape[2])
+            return [z, torch.full_like(z, -1e4), z]
+        mean = h.mean(1)
+        ws = w.sum(1, keepdim=True)
+        wsum = torch.bmm(w.unsqueeze(1).to(h.dtype), h).squeeze(1)
+        wmean = torch.where(ws > 1e-9, wsum / ws.clamp_min(1e-9).to(h.dtype), mean)
+        return [mean, h.amax(1), wmean]
+
+    def _selections(self, part):
+        """All anchors, part 0's, part 1's: as views (a part's anchors contiguous, as the anchor sampler
+        lays them out) or gathers. Computed once per part tensor and cached (the host read it needs
+        must not happen inside a captured step: the warm-up step fills the cache)."""
+        c = getattr(self, "_sel_cache", None)
+        if c is not None and c[0] is part and c[1] == part._version:
+            return c[2]
+        p = part.detach().cpu().numpy()
+        sels = [None]
+        for k in (0, 1):
+            idx = np.flatnonzero(p == k)
+            if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+                sels.append(lambda x, a=int(idx[0]), n=int(idx.size): x.narrow(1, a, n))
+            else:
+                it = torch.as_tensor(idx, dtype=torch.long, device=part.device)
+                sels.append(lambda x, it=it: x.index_select(1, it))
+        self._sel_cache = (part, part._version, sels)
+        return sels
 
     def decode(self, z, pos, nrm, part):
         pe = self.part_emb(part).expand(pos.shape[0], -1, -1)
@@ -110,8 +135,11 @@ def train_encoder(ds: dict, epochs: int = 300, batch: int = 256, lr: float = 1e-
     return model, hist
 
 
-def field_latent_fn(model: FieldEncoder):
-    """A FoldEnv.latent_fn: the frozen encoder applied to the env's current field."""
+def field_latent_fn(model: FieldEncoder, bf16: bool = False):
+    """A FoldEnv.latent_fn: the frozen encoder applied to the env's current field. `bf16`: under
+    bfloat16 autocast on CUDA (half the point MLP's memory traffic; the latent returned in float32;
+    ``benchmarks/bench_encoder.py`` measures its time and its deviation from float32). On CPU it is
+    float32 whatever `bf16` says."""
     import warp as wp
 
     model.eval()
@@ -126,7 +154,7 @@ def field_latent_fn(model: FieldEncoder):
         force = wp.to_torch(ff.forces)
         active = wp.to_torch(ff.mask).bool()
         part = env.anchor_part
-        with torch.no_grad():
-            return model(pos, nrm, force, active, part)
+        with torch.no_grad(), torch.autocast("cuda", torch.bfloat16, enabled=bf16 and pos.is_cuda):
+            return model(pos, nrm, force, active, part).float()
 
     return fn

@@ -91,6 +91,9 @@ class Preset:
     """Stages with a latent switch (the baseline) also see the field latent: the CHORD-style integration."""
     tf32: bool = True
     """TF32 matmuls for the policy, critic and encoder on CUDA."""
+    encoder_bf16: bool = False
+    """The frozen field encoder's inference (the residual's latent, every control step) under bfloat16
+    autocast on CUDA (``field.encoder.field_latent_fn``; ``benchmarks/bench_encoder.py`` measures it)."""
     latent_dim: int = LATENT_DIM
     """The field latent's width: the encoder's output, FoldEnv's latent columns, the residual policy's input."""
     control_hz: float = 60.0

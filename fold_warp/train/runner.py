@@ -58,7 +58,7 @@ def _make_env(st: Stage, scene, clip, ref, preset: Preset, config):
     return FoldEnv(scene, clip, ref, local, config.device, env_cfg, voc)
 
 
-def _attach_encoder(env, config, run, stage: str, dev, latent_dim: int) -> None:
+def _attach_encoder(env, config, run, stage: str, dev, latent_dim: int, bf16: bool = False) -> None:
     """The frozen field encoder of `<run>/../encoder` (or `encoder_run`) as the env's latent; a missing
     one is an error (a silent zero latent would train a residual without its field input)."""
     from fold_warp.field.encoder import field_latent_fn
@@ -73,7 +73,7 @@ def _attach_encoder(env, config, run, stage: str, dev, latent_dim: int) -> None:
         raise TrainError(f"{stage}: the field encoder {path} gives {model.latent_dim}-d latents, the preset's "
                          f"latent_dim is {latent_dim}: train the encoder with this preset (or latent_dim="
                          f"{model.latent_dim})")
-    env.latent_fn = field_latent_fn(model)
+    env.latent_fn = field_latent_fn(model, bf16)
 
 
 def _build_policy(st: Stage, env, obs_dim: int, act_dim: int, ppo_cfg, preset: Preset, config, run, dev):
@@ -96,7 +96,7 @@ def _build_policy(st: Stage, env, obs_dim: int, act_dim: int, ppo_cfg, preset: P
     else:
         policy = ActorCritic(obs_dim, act_dim, ppo_cfg.hidden, ppo_cfg.init_log_std).to(dev)
     if latent == "encoder":
-        _attach_encoder(env, config, run, st.name, dev, preset.latent_dim)
+        _attach_encoder(env, config, run, st.name, dev, preset.latent_dim, preset.encoder_bf16)
     return policy
 
 
