@@ -119,6 +119,19 @@ def _device_name(device: str) -> str:
     return f"CPU ({platform.processor() or platform.machine()}, {__import__('os').cpu_count()} threads)"
 
 
+def paper_ppo_config(nworld: int, hidden=(512, 256, 128)):
+    """The paper preset's PPO settings for a batch of `nworld` worlds: its minibatch scaled with the
+    batch (half the rollout, as 32768 of 16 x 4096), the rest as the paper has them. What
+    `profile train` times (its update used to be a minibatch of a quarter, no value normalisation,
+    and the one cold update: cuBLAS handles, Adam's state)."""
+    from fold_warp.rl.ppo import PPOConfig
+    from fold_warp.rl.preset import Preset
+
+    p = Preset.load("paper").ppo
+    return PPOConfig(**{**p.to_dict(), "num_envs": nworld, "hidden": tuple(hidden),
+                        "minibatch": max(p.minibatch * nworld // p.num_envs, 1)})
+
+
 def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | None, root=None, nvtx: bool = False,
                   hidden=(512, 256, 128), format: str | None = None) -> dict:
     """Per-stage time per control step of stage-2 training: the environment's sections (VOC,
@@ -130,7 +143,8 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
     from fold_warp.field.encoder import FieldEncoder, field_latent_fn
     from fold_warp.rl.modules import ActorCritic
     from fold_warp.rl.policies import ResidualPolicy
-    from fold_warp.rl.ppo import PPO, PPOConfig
+    from fold_warp.rl.ppo import PPO
+    from fold_warp.rl.preset import Preset
     from fold_warp.rl.storage import Rollout
     from fold_warp.sim.batch import resolve_device
     from fold_warp.env import EnvConfig, FoldEnv
@@ -142,7 +156,10 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
     obs = env.observations()
     imit = ActorCritic(obs.shape[1] - env.config.latent_dim, env.action_dim, hidden).to(env.tdev)
     pol = ResidualPolicy(imit, obs.shape[1], env.action_dim, hidden=hidden).to(env.tdev)
-    cfg = PPOConfig(num_envs=nworld, horizon=16, minibatch=max(16 * nworld // 4, 1), mini_epochs=5, hidden=hidden)
+    cfg, tf32 = paper_ppo_config(nworld, hidden), Preset.load("paper").tf32
+    if env.tdev.type == "cuda" and tf32:  # as training sets it (``train.runner``)
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.allow_tf32 = True
     algo = PPO(pol, cfg)
     for _ in range(2):  # warm-up: compile and allocate
         obs, *_ = env.step(pol.act(obs))
@@ -165,14 +182,16 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
         obs = nobs
     with torch.no_grad():
         buf.compute_gae(pol.value(obs), cfg.gamma, cfg.gae_lambda)
-    wp.synchronize_device(device)
-    t0 = time.perf_counter()
-    algo.update(buf)
-    wp.synchronize_device(device)
-    t_upd = (time.perf_counter() - t0) / max(buf.k, 1)
+    t_upd = []  # the first update is cold (cuBLAS handles, Adam's state, autotuning): timed apart
+    for _ in range(3):
+        wp.synchronize_device(device)
+        t0 = time.perf_counter()
+        algo.update(buf)
+        wp.synchronize_device(device)
+        t_upd.append((time.perf_counter() - t0) / max(buf.k, 1))
     ms = {k: 1000.0 * v / steps for k, v in env.profile.items()}
     ms["policy_inference"] = 1000.0 * t_pol / steps
-    ms["ppo_update_per_step"] = 1000.0 * t_upd
+    ms["ppo_update_per_step"] = 1000.0 * min(t_upd[1:])
     field_stages = {f"field.{k}": v for k, v in env.field.stage_ms().items() if k != "total"}
     total = sum(ms.values())
     # the whole rollout step (policy inference + env step) timed as a block, without the sections'
@@ -190,6 +209,8 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
     return {"hand": hand, "task": task, "nworld": nworld, "steps": steps, "device": device,
             "device_name": _device_name(device), "ms_per_control_step": ms, "field_stages_ms": field_stages,
             "total_ms": total, "env_steps_per_s": nworld / (total / 1000.0),
+            "ppo_update_first_per_step_ms": 1000.0 * t_upd[0], "ppo": {k: cfg.to_dict()[k] for k in
+                                                                        ("minibatch", "mini_epochs", "value_norm")},
             "rollout_step_ms": whole,  # policy + env, no PPO update; add ppo_update_per_step for a training step
             "training_env_steps_per_s": {k: nworld / ((v + upd) / 1000.0) for k, v in whole.items()
                                          if isinstance(v, float)}}

@@ -268,3 +268,14 @@ def test_encoder_pooling_matches_the_masked_reference(layout):
         z_ref = enc.head(torch.as_tensor(ref, dtype=torch.float32))
     np.testing.assert_allclose(z.numpy(), z_ref.numpy(), rtol=1e-5, atol=1e-5)
     assert enc._sel_cache[0] is pt  # computed once for this part tensor
+
+
+def test_profile_times_the_paper_ppo_update():
+    """`profile train` times the paper's PPO update (its minibatch: half the rollout at any batch size,
+    value normalisation, the adaptive rate), not an ad-hoc one."""
+    from fold_warp.profiling import paper_ppo_config
+
+    c = paper_ppo_config(4096)
+    assert (c.minibatch, c.mini_epochs, c.horizon, c.value_norm, c.lr_schedule) == (32768, 5, 16, True, "adaptive")
+    c = paper_ppo_config(8, hidden=(32,))
+    assert (c.num_envs, c.minibatch, c.hidden) == (8, 64, (32,))
