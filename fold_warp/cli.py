@@ -604,9 +604,21 @@ def _quiet_warp() -> None:
     wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
 
 
+VERBOSITY_FLAGS = ("-q", "--quiet", "-v", "--verbose")
+
+
+def _verbosity_first(argv):
+    """`-q` / `-v` anywhere on the command line (up to a `--`), moved before the command, where the
+    parser reads them: `fold-warp train imitator ... -q` is `fold-warp -q train imitator ...`."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    end = argv.index("--") if "--" in argv else len(argv)
+    flags = [a for a in argv[:end] if a in VERBOSITY_FLAGS]
+    return flags + [a for a in argv[:end] if a not in VERBOSITY_FLAGS] + argv[end:]
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args, extra = parser.parse_known_args(argv)
+    args, extra = parser.parse_known_args(_verbosity_first(argv))
     if extra:  # key=value overrides may sit anywhere after `train STAGE`
         if hasattr(args, "overrides") and all("=" in x and not x.startswith("-") for x in extra):
             args.overrides = list(args.overrides) + extra

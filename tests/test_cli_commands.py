@@ -87,6 +87,17 @@ def test_the_cli_prints_the_library_messages_and_quiet_hides_the_notes(fake_trai
     assert logger.handlers == [] and logger.level == logging.NOTSET
     with pytest.raises(SystemExit):  # one or the other
         main(["--quiet", "--verbose", *argv])
+    capsys.readouterr()
+    assert main([*argv, "-q"]) == 0  # after the command too
+    assert capsys.readouterr().err == ""
+
+
+def test_verbosity_flags_move_before_the_command_up_to_a_double_dash():
+    from fold_warp.cli import _verbosity_first
+
+    assert _verbosity_first(["train", "imitator", "--task", "t", "-q"]) == ["-q", "train", "imitator", "--task", "t"]
+    assert _verbosity_first(["-v", "env", "check"]) == ["-v", "env", "check"]
+    assert _verbosity_first(["sweep", "--", "-q"]) == ["sweep", "--", "-q"]
 
 def test_check_format_against_the_folder_and_the_task(synth_root, tmp_path):
     from fold_warp.data.source import check_format

@@ -72,7 +72,8 @@ def _train(grid, root, device, split: bool, log_dir: Path) -> dict:
         gpath.write_text(json.dumps(grid))
         procs = []
         for st in own:
-            code = ("import json, sys; from fold_warp.train.sweep import run_cell; "
+            code = ("import json, logging, sys; from fold_warp.train.sweep import run_cell; "
+                    "logging.basicConfig(level=logging.INFO, format='%(message)s', stream=sys.stderr); "
                     f"g = json.load(open({str(gpath)!r})); run_cell({hand!r}, {task!r}, [{st!r}], g, {str(root)!r}, "
                     f"{device!r})")
             log = open(log_dir / f"learning_check_{st}.log", "w")
@@ -201,4 +202,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    import logging
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)  # the library's notes and warnings
     sys.exit(main())
