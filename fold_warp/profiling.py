@@ -171,14 +171,15 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
         wp.synchronize_device(device)
         t0 = time.perf_counter()
         with torch.no_grad():
-            d = pol.dist(obs)
+            base = pol.base_action(obs)  # as the trainer's rollout does (stored for the update)
+            d = pol.dist(obs, base)
             a = d.sample()
             lp, v = d.log_prob(a).sum(-1), pol.value(obs)
         wp.synchronize_device(device)
         t_pol += time.perf_counter() - t0
         nobs, r, done, _ = env.step(a)
         if buf.k < cfg.horizon:
-            buf.add(obs, a, lp, v, r, done)
+            buf.add(obs, a, lp, v, r, done, base)
         obs = nobs
     with torch.no_grad():
         buf.compute_gae(pol.value(obs), cfg.gamma, cfg.gae_lambda)

@@ -125,6 +125,39 @@ def test_residual_policy_file_round_trip_keeps_the_view(tmp_path):
     torch.testing.assert_close(back.mean_action(obs), res.mean_action(obs))
 
 
+def test_update_with_the_stored_imitator_action_equals_recomputing_it():
+    """The rollout stores the frozen imitator's clipped action per transition (``Rollout.base``) and
+    the PPO update reads it instead of running the imitator on every minibatch: the same update (the
+    weights after it, its statistics) as without the stored action."""
+    import copy
+
+    res = _residual()
+    g = torch.Generator().manual_seed(1)
+    n, H = 32, 4
+    bufs = [Rollout(H, n, 10, 3, "cpu") for _ in range(2)]
+    for _ in range(H):
+        o = torch.randn(n, 10, generator=g)
+        with torch.no_grad():
+            base = res.base_action(o)
+            d = res.dist(o, base)
+            a = d.mean + d.stddev * torch.randn(n, 3, generator=g)
+            args = (o, a, d.log_prob(a).sum(-1), res.value(o), torch.randn(n, generator=g), torch.zeros(n))
+        bufs[0].add(*args, base)
+        bufs[1].add(*args)
+        torch.testing.assert_close(bufs[0].base[bufs[0].k - 1], torch.clamp(res.imitator.mean_action(o[:, :6]), -1, 1))
+    assert bufs[1].base is None and ActorCritic(3, 2).base_action(torch.zeros(1, 3)) is None
+    cfg = PPOConfig(num_envs=n, horizon=H, minibatch=32, mini_epochs=2, hidden=(16,))
+    out = []
+    for buf in bufs:
+        buf.compute_gae(torch.zeros(n), 0.99, 0.95)
+        pol = copy.deepcopy(res)
+        stats = PPO(pol, cfg).update(buf, torch.Generator().manual_seed(2))
+        out.append((torch.cat([p.detach().flatten() for p in pol.parameters()]), stats))
+    torch.testing.assert_close(out[0][0], out[1][0], atol=1e-6, rtol=1e-6)
+    assert out[0][1] == pytest.approx(out[1][1], rel=1e-5, abs=1e-7)
+    assert not torch.equal(out[0][0], torch.cat([p.detach().flatten() for p in res.parameters()]))  # it trained
+
+
 # ------------------------------------------------------------------ 3. normaliser and learning rate
 def _buffer(policy, n=64, H=8, obs_dim=3, act_dim=2, seed=0):
     g = torch.Generator().manual_seed(seed)

@@ -109,44 +109,83 @@ def test_state_dict_round_trip_keeps_the_draws(make_env):
 
 
 # ------------------------------------------------------------------ CUDA
-def _cuda_pair(env_setup, **kw):
+def _cuda_envs(env_setup, device="cuda", nworld=64, **kw):
+    """The captured env and two eager twins (the second measures how far two eager runs drift apart:
+    MuJoCo-Warp's contact order comes from atomics, so GPU runs of contact-rich steps need not be
+    bit-identical, and contact dynamics amplify the difference)."""
     from fold_warp.env import EnvConfig, FoldEnv
 
     scene, clip, ref = env_setup
-    mk = lambda graph: FoldEnv(scene, clip, ref, 64, "cuda", EnvConfig(cuda_graph=graph, **kw))  # noqa: E731
-    return mk(True), mk(False)
+    mk = lambda graph: FoldEnv(scene, clip, ref, nworld, device, EnvConfig(cuda_graph=graph, **kw))  # noqa: E731
+    return mk(True), mk(False), mk(False)
+
+
+def _max_dev(a, b) -> float:
+    return float((a - b).abs().max())
+
+
+def _compare_captured_with_eager(envs, steps: int = 40, decay_at: int = 15, latent: bool = True):
+    """Steps the three envs with the same random actions (a VOC decay at `decay_at`); while the eager
+    twins agree (drift <= 1e-5) the captured step must equal the eager one to 2e-4 (done flags exactly),
+    after that it must stay as close to the eager run as the other eager run is (10x its drift + 2e-4).
+    Returns (steps compared strictly, episodes ended)."""
+    from fold_warp.field.encoder import FieldEncoder, field_latent_fn
+
+    g_env, e_env, e2_env = envs
+    torch.manual_seed(0)
+    if latent:
+        enc = field_latent_fn(FieldEncoder().to(g_env.tdev))
+        for e in envs:
+            e.latent_fn = enc
+    dev = g_env.tdev
+    gen = torch.Generator(device=dev).manual_seed(0)
+    strict, n_done = 0, 0
+    for k in range(steps):
+        if k == decay_at:  # a VOC decay mid-run reaches the captured resets
+            for e in envs:
+                e.voc.kp_lo = e.voc.kp_hi = 0.5 * e.voc.kp_hi
+                e.voc.kv_lo = e.voc.kv_hi = 0.5 * e.voc.kv_hi
+                e.apply_voc_gains()
+        a = torch.rand((g_env.nworld, g_env.action_dim), generator=gen, device=dev) * 2 - 1
+        og, rg, dg, ig = g_env.step(a)
+        oe, re_, de, ie = e_env.step(a)
+        oe2, re2, _, _ = e2_env.step(a)
+        drift = max(_max_dev(oe, oe2), _max_dev(re_, re2))
+        if drift <= 1e-5:
+            strict += 1
+            assert torch.equal(dg, de), k
+            torch.testing.assert_close(og, oe, atol=2e-4, rtol=2e-4)
+            torch.testing.assert_close(rg, re_, atol=2e-4, rtol=2e-4)
+            torch.testing.assert_close(ig["episode_return"], ie["episode_return"], atol=2e-3, rtol=2e-4)
+        else:
+            dev = max(_max_dev(og, oe), _max_dev(rg, re_))
+            assert dev <= 10 * drift + 2e-4, (k, dev, drift)
+        n_done += int(de.sum())
+    if dev.type == "cuda":
+        assert g_env.graph.failed is None and g_env.graph.replays >= steps - 5
+    return strict, n_done
 
 
 @pytest.mark.gpu
 @pytest.mark.parametrize("mode", ["residual", "baseline", "imitator"])
 def test_captured_step_matches_eager_with_resets_decays_and_the_field(env_setup, mode):
-    from fold_warp.field.encoder import FieldEncoder, field_latent_fn
-
-    g_env, e_env = _cuda_pair(env_setup, mode=mode, random_start=True, term_pos=0.03, field=True,
-                              min_episode=5 if mode == "imitator" else 30)  # the imitator's resets: clip ends
-    torch.manual_seed(0)
-    if mode != "imitator":
-        enc = field_latent_fn(FieldEncoder().to(g_env.tdev))
-        g_env.latent_fn = e_env.latent_fn = enc
-    gen = torch.Generator(device="cuda").manual_seed(0)
-    n_done = 0
-    for k in range(40):
-        if k == 15:  # a VOC decay mid-run reaches the captured resets
-            for e in (g_env, e_env):
-                e.voc.kp_lo = e.voc.kp_hi = 0.5 * e.voc.kp_hi
-                e.voc.kv_lo = e.voc.kv_hi = 0.5 * e.voc.kv_hi
-                e.apply_voc_gains()
-        a = torch.rand((64, g_env.action_dim), generator=gen, device="cuda") * 2 - 1
-        og, rg, dg, ig = g_env.step(a)
-        oe, re_, de, ie = e_env.step(a)
-        assert torch.equal(dg, de), k
-        torch.testing.assert_close(og, oe, atol=2e-4, rtol=2e-4)
-        torch.testing.assert_close(rg, re_, atol=2e-4, rtol=2e-4)
-        torch.testing.assert_close(ig["episode_return"], ie["episode_return"], atol=2e-3, rtol=2e-4)
-        n_done += int(de.sum())
-    assert g_env.graph.failed is None and g_env.graph.replays >= 35
+    envs = _cuda_envs(env_setup, mode=mode, random_start=True, term_pos=0.03, field=True,
+                      min_episode=5 if mode == "imitator" else 30)  # the imitator's resets: clip ends
+    strict, n_done = _compare_captured_with_eager(envs, latent=mode != "imitator")
     assert n_done > 0  # the sequence had resets
-    torch.testing.assert_close(g_env.latent, e_env.latent, atol=2e-4, rtol=2e-4)
+    assert strict >= 5, strict  # the first steps at least are compared to 2e-4
+
+
+@pytest.mark.gpu
+def test_captured_step_matches_eager_without_contacts(env_setup):
+    """Hands parked away from the object (no hand contact: smooth dynamics, nothing to amplify an
+    atomic's order): the captured residual step equals the eager one to 2e-4 at every step, resets
+    (tracking failures after the VOC's decay) and the field's latent included."""
+    envs = _cuda_envs(env_setup, mode="residual", random_start=True, term_pos=0.01, field=True, hands_away=True,
+                      min_episode=30)
+    strict, n_done = _compare_captured_with_eager(envs, steps=40, decay_at=5)
+    assert strict == 40
+    torch.testing.assert_close(envs[0].latent, envs[1].latent, atol=2e-4, rtol=2e-4)
 
 
 @pytest.mark.gpu

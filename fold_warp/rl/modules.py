@@ -64,14 +64,21 @@ class ActorCritic(nn.Module):
     def update_norm(self, obs):
         self.norm.update(self._inputs(obs))
 
-    def mean_action(self, obs):
+    def base_action(self, obs):
+        """The frozen part of the action mean (a function of `obs` that training never changes), or
+        None where there is none. The rollout computes it once per transition and stores it
+        (``rl.storage.Rollout``), so the PPO update's minibatches do not evaluate it again."""
+        return None
+
+    def mean_action(self, obs, base=None):
+        """The action mean; `base`: ``base_action(obs)`` where the caller already has it."""
         return self.actor(self.norm(self._inputs(obs)))
 
     def action_std(self):
         return self.log_std.exp()
 
-    def dist(self, obs):
-        return torch.distributions.Normal(self.mean_action(obs), self.action_std())
+    def dist(self, obs, base=None):
+        return torch.distributions.Normal(self.mean_action(obs, base), self.action_std())
 
     def value_normalised(self, obs):
         return self.critic(self.norm(self._inputs(obs))).squeeze(-1)

@@ -69,8 +69,8 @@ class ResidualPolicy(ActorCritic):
         """The frozen imitator's action mean, clipped to [-1, 1] (the replay's action)."""
         return torch.clamp(self.imitator.mean_action(self.imitator_obs(obs)), -1.0, 1.0)
 
-    def mean_action(self, obs):
-        return self.base_action(obs) + self.scale * super().mean_action(obs)
+    def mean_action(self, obs, base=None):
+        return (self.base_action(obs) if base is None else base) + self.scale * super().mean_action(obs)
 
     def action_std(self):
         return self.scale * super().action_std()

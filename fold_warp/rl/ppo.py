@@ -103,6 +103,7 @@ class PPO:
         act = buf.act[:H].reshape(H * n, -1)
         logp_old, val_old = buf.logp[:H].reshape(-1), buf.val[:H].reshape(-1)
         ret, adv = buf.ret[:H].reshape(-1), buf.adv[:H].reshape(-1)
+        base = None if buf.base is None else buf.base[:H].reshape(H * n, -1)  # the frozen part, from the rollout
         if vn is not None:  # fit normalised targets; the old values in the same (updated) units
             vn.update(ret)
             ret, val_old = vn.normalise(ret), vn.normalise(val_old)
@@ -127,7 +128,7 @@ class PPO:
             ep_kl, ep_n = torch.zeros((), dtype=torch.float64, device=obs.device), 0
             for s in range(0, total - mb + 1, mb):
                 i = perm[s:s + mb]
-                d = self.policy.dist(obs[i])
+                d = self.policy.dist(obs[i], None if base is None else base[i])
                 logp = d.log_prob(act[i]).sum(-1)
                 ratio = torch.exp(logp - logp_old[i])
                 s1 = ratio * adv[i]

@@ -13,12 +13,17 @@ class Rollout:
         self.obs, self.act = z(horizon, n, obs_dim), z(horizon, n, act_dim)
         self.logp, self.val, self.rew, self.done = z(horizon, n), z(horizon, n), z(horizon, n), z(horizon, n)
         self.ret, self.adv = z(horizon, n), z(horizon, n)
+        self.base = None  # (horizon, n, act_dim): the policy's frozen action part, where it has one
         self.k = 0
 
-    def add(self, obs, act, logp, val, rew, done):
+    def add(self, obs, act, logp, val, rew, done, base=None):
         k = self.k
         self.obs[k], self.act[k], self.logp[k], self.val[k] = obs, act, logp, val
         self.rew[k], self.done[k] = rew, done.float()
+        if base is not None:
+            if self.base is None:
+                self.base = torch.zeros_like(self.act)
+            self.base[k] = base
         self.k += 1
 
     def compute_gae(self, last_val, gamma: float, lam: float):

@@ -105,7 +105,8 @@ def collect(env, policy, buf, rec, gen, obs, ppo_cfg, off: int):
     log-probabilities and the update's see the same statistics."""
     for _ in range(ppo_cfg.horizon):
         with torch.no_grad():
-            d = policy.dist(obs)
+            base = policy.base_action(obs)  # the frozen imitator's part, stored for the update
+            d = policy.dist(obs, base)
             noise = torch.randn((ppo_cfg.num_envs, env.action_dim), generator=gen, device=env.tdev)
             a = d.mean + d.stddev * noise[off:off + env.nworld]
             logp = d.log_prob(a).sum(-1)
@@ -115,7 +116,7 @@ def collect(env, policy, buf, rec, gen, obs, ppo_cfg, off: int):
         if ppo_cfg.bootstrap_timeouts:  # a time-out is a truncation: bootstrap from the final state
             with torch.no_grad():
                 r_ppo = r_ppo + ppo_cfg.gamma * policy.value(info["final_obs"]) * info["time_out"].float()
-        buf.add(obs, a, logp, v, r_ppo, done)
+        buf.add(obs, a, logp, v, r_ppo, done, base)
         rec.add(info, done)
         obs = nobs
     return obs
