@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# One device call after the wheel chunks were copied (../shared/device/prepare-wheels' c1..c3 calls):
+# installs the wheels, maps kernels/ into the package, loads the sm_90 kernel cache, starts the learning
+# check detached (gpu_check.sh MODE=start; it trains between calls while the machine is held), then runs
+# the GPU tests beside it (their timing does not matter; the check's throughput is shared with them).
+#   carry: .devwheels/c4 .devwheels/install.sh .wcache_sm90
+#   bash benchmarks/device/gpu_burst.sh        (GRIDS="a i": allegro + box and inspire + ketchup; T=test timeout)
+# Later calls: OUT=$OUT/a MODE=wait W=560 bash benchmarks/device/gpu_check.sh (LC=/tmp/lc2 for the second).
+set -u
+cd "$(dirname "$0")/../.." || exit 1
+bash .devwheels/install.sh 2>&1 | tail -3
+. /tmp/site/env.sh
+[ -e fold_warp/kernels ] || ln -s ../kernels fold_warp/kernels
+mkdir -p /tmp/warpcache "$OUT"
+[ -d .wcache_sm90 ] && cp -rn .wcache_sm90/* /tmp/warpcache/ 2>/dev/null
+export WARP_CACHE_PATH=/tmp/warpcache PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
+nvidia-smi -L
+for g in ${GRIDS:-a}; do
+  case $g in
+    a) OUT=$OUT/a OVERRIDES="${OVERRIDES:-}" MODE=start bash benchmarks/device/gpu_check.sh ;;
+    i) GRID=configs/sweeps/learning_check_inspire.yaml LC=/tmp/lc2 OUT=$OUT/i OVERRIDES="${OVERRIDES:-}" MODE=start \
+         bash benchmarks/device/gpu_check.sh ;;
+  esac
+done
+timeout "${T:-420}" python3 -m pytest -m gpu tests -q -p no:cacheprovider -rfE --durations=10 2>&1 | tail -40 | tee "$OUT/gpu_tests.log"
+tail -3 /tmp/lc/log 2>/dev/null
+exit 0
