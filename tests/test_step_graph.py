@@ -202,3 +202,26 @@ def test_eager_step_never_synchronises_with_the_host(env_setup):
             env._step(a)
     finally:
         torch.cuda.set_sync_debug_mode("default")
+
+
+@pytest.mark.gpu
+def test_one_warp_stream_per_torch_stream_survives_new_envs_and_collection(env_setup):
+    """Warp unregisters an external stream's handle when any wrapper of it is collected: a second
+    env (or a temporary `wp.stream_from_torch`) made the env stream unknown to Warp and the next
+    capture failed with "unknown stream" (H100, 2026-12-23). `warp_stream` hands out one wrapper."""
+    import gc
+
+    import warp as wp
+
+    from fold_warp.env import EnvConfig, FoldEnv
+    from fold_warp.sim.batch import warp_stream
+
+    scene, clip, ref = env_setup
+    envs = [FoldEnv(scene, clip, ref, 8, "cuda", EnvConfig(mode="residual")) for _ in range(2)]
+    gc.collect()
+    ws = warp_stream(envs[0].stream)
+    assert ws is warp_stream(envs[1].stream) and wp.get_stream("cuda:0").cuda_stream == ws.cuda_stream
+    g = torch.cuda.CUDAGraph()
+    with torch.cuda.graph(g, stream=envs[0].stream):
+        wp.capture_begin(stream=ws, force_module_load=False, external=True)
+        wp.capture_end(stream=ws)

@@ -4,7 +4,8 @@
 # check detached (gpu_check.sh MODE=start; it trains between calls while the machine is held), then runs
 # the GPU tests beside it (their timing does not matter; the check's throughput is shared with them).
 #   carry: .devwheels/c4 .devwheels/install.sh .wcache_sm90
-#   bash benchmarks/device/gpu_burst.sh        (GRIDS="a i": allegro + box and inspire + ketchup; T=test timeout)
+#   bash benchmarks/device/gpu_burst.sh        (GRIDS="a i": allegro + box and inspire + ketchup; T=test timeout;
+#                                               TESTS=paths and K=expression narrow the tests)
 # Later calls: OUT=$OUT/a MODE=wait W=560 bash benchmarks/device/gpu_check.sh (LC=/tmp/lc2 for the second).
 set -u
 cd "$(dirname "$0")/../.." || exit 1
@@ -22,6 +23,6 @@ for g in ${GRIDS:-a}; do
          bash benchmarks/device/gpu_check.sh ;;
   esac
 done
-timeout "${T:-420}" python3 -m pytest -m gpu tests -q -p no:cacheprovider -rfE --durations=10 2>&1 | tail -40 | tee "$OUT/gpu_tests.log"
+timeout "${T:-420}" python3 -m pytest -m gpu ${TESTS:-tests} ${K:+-k "$K"} -q -p no:cacheprovider -rfE --durations=10 2>&1 | tail -40 | tee "$OUT/gpu_tests.log"
 tail -3 /tmp/lc/log 2>/dev/null
 exit 0

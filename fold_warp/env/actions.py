@@ -31,8 +31,7 @@ def write_targets(ctrl, a, wrist_next, tables, wrist_scale, hands_away: bool = F
     at t+1, makes the fingers residual on them."""
     import torch
 
-    sw, sr = wrist_scale
-    scale = torch.tensor([sw] * 3 + [sr] * 3, device=a.device)
+    sw, sr = (float(x) for x in wrist_scale)  # scalars, not a tensor built from the host each step (a sync)
     o = 0
     for s in range(2):
         aw, af = a[:, o:o + 6], a[:, o + 6:o + tables.n_act[s]]
@@ -42,7 +41,7 @@ def write_targets(ctrl, a, wrist_next, tables, wrist_scale, hands_away: bool = F
             ctrl[:, tables.wrist_act[s]] = tables.home_wrist[6 * s:6 * s + 6]
             ctrl[:, tables.finger_act[s]] = lo
         else:
-            ctrl[:, tables.wrist_act[s]] = wrist_next[:, s] + scale * aw
+            ctrl[:, tables.wrist_act[s]] = wrist_next[:, s] + torch.cat([sw * aw[:, :3], sr * aw[:, 3:]], 1)
             if ctrl_next is None:
                 ctrl[:, tables.finger_act[s]] = lo + 0.5 * (af + 1.0) * (hi - lo)
             else:

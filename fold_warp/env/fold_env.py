@@ -101,7 +101,7 @@ class FoldEnv(EnvTables):
         import warp as wp
 
         from fold_warp.field.force_field import FieldConfig, ForceField
-        from fold_warp.sim.batch import BatchSim, resolve_device
+        from fold_warp.sim.batch import BatchSim, resolve_device, warp_stream
         from fold_warp.sim.scene import control_substeps
         from fold_warp.sim.voc import VOCCurriculum
 
@@ -120,7 +120,7 @@ class FoldEnv(EnvTables):
             if torch.cuda.current_stream(self.tdev) != self.stream:
                 wp.synchronize_device(self.device)
                 torch.cuda.synchronize(self.tdev)
-            wp.set_stream(wp.stream_from_torch(self.stream), device=self.device)
+            wp.set_stream(warp_stream(self.stream), device=self.device)
             torch.cuda.set_stream(self.stream)
         self.nworld = W = int(nworld)
         self.imitator = config.mode == "imitator"

@@ -83,10 +83,12 @@ class StepGraph:
         import torch
         import warp as wp
 
+        from fold_warp.sim.batch import warp_stream
+
         e = self.env
         self._in = a.clone()
         g = torch.cuda.CUDAGraph()
-        ws = wp.stream_from_torch(e.stream)
+        ws = warp_stream(e.stream)
         torch.cuda.synchronize(e.tdev)
         with wp.ScopedStream(ws), torch.cuda.graph(g, stream=e.stream, capture_error_mode="thread_local"):
             wp.capture_begin(stream=ws, force_module_load=False, external=True)

@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from fold_warp.field.allocation import FMAX, LAM, MU, AllocationError, allocate
+from fold_warp.sim.batch import warp_stream
 from fold_warp.sim.rewards import quat_apply_inv, quat_conj, quat_mul
 
 __all__ = ["allocate_differentiable", "corrective_wrench_torch", "field_from_object_state", "dual_residual",
@@ -90,7 +91,7 @@ def _project_warp(v: torch.Tensor, mu: float, fmax: float):
         # on CUDA: launched on torch's current stream, so it is ordered with the tensors' producers
         wp.launch(kern, dim=vf.shape[0], inputs=[wp.from_torch(vf, dtype=wp.vec3d), wp.float64(mu), wp.float64(fmax)],
                   outputs=[wp.from_torch(x, dtype=wp.vec3d), wp.from_torch(J, dtype=wp.mat33d)], device=dev,
-                  stream=wp.stream_from_torch(vf.device) if cuda else None)
+                  stream=warp_stream(torch.cuda.current_stream(vf.device)) if cuda else None)
     return x.reshape(*shape, 3), J.reshape(*shape, 3, 3)
 
 

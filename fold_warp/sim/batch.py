@@ -90,6 +90,25 @@ def resolve_device(device: str | None = None) -> str:
     return check_device(device)
 
 
+_WARP_STREAMS: dict = {}
+
+
+def warp_stream(torch_stream):
+    """The one `warp.Stream` wrapping `torch_stream` (a torch.cuda.Stream), created on first use and
+    kept alive for the process. Warp registers an external stream by its handle and unregisters the
+    handle when any wrapper of it is collected: a second, temporary `wp.stream_from_torch` of the same
+    stream (a new env, a capture, a launch on torch's current stream) left it unknown to Warp once
+    collected ("Warp error: unknown stream" at the next capture, and the device's stream reset to the
+    default one: the H100 run of 2026-12-23). Every wrapper in the library comes from here."""
+    import warp as wp
+
+    key = (torch_stream.device.index, int(torch_stream.cuda_stream))
+    ws = _WARP_STREAMS.get(key)
+    if ws is None:
+        ws = _WARP_STREAMS[key] = wp.stream_from_torch(torch_stream)
+    return ws
+
+
 def _jacobian_row_bytes(model) -> int:
     """Bytes per constraint row of the Jacobian MuJoCo-Warp allocates: dense, nv (padded to 4) floats;
     sparse (nv > 32), a value and a column index per non-zero, at most the DoFs of the two deepest
