@@ -23,6 +23,6 @@ for g in ${GRIDS:-a}; do
          bash benchmarks/device/gpu_check.sh ;;
   esac
 done
-timeout "${T:-420}" python3 -m pytest -m gpu ${TESTS:-tests} ${K:+-k "$K"} -q -p no:cacheprovider -rfE --durations=10 2>&1 | tail -40 | tee "$OUT/gpu_tests.log"
+timeout "${T:-420}" python3 -m pytest -m gpu ${TESTS:-tests} ${K:+-k "$K"} -q -p no:cacheprovider -rfE --tb=short --durations=10 2>&1 | tee "$OUT/gpu_tests.log" | tail -40
 tail -3 /tmp/lc/log 2>/dev/null
 exit 0
