@@ -108,6 +108,59 @@ def test_state_dict_round_trip_keeps_the_draws(make_env):
         other.load_state_dict(s)
 
 
+class _HostDataSpy:
+    """A torch dispatch mode that records the ops by which host data enters a step: a tensor made from
+    Python values (`torch.tensor`, a list), a copy to another device, a value read back (`.item()`).
+    On CUDA the first two are host-to-device copies that a graph capture refuses ("Cannot copy between
+    CPU and CUDA tensors during CUDA graph capture", the H200 run of 2026-12-23) and the eager step
+    waits on; the last, like a boolean mask's `nonzero`, synchronises. Zero-copy views of Warp arrays (`wp.to_torch`) are not counted."""
+
+    def __new__(cls):
+        import traceback
+
+        from torch.utils._python_dispatch import TorchDispatchMode
+
+        class Spy(TorchDispatchMode):
+            hits: list = []
+
+            def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+                name, kw = str(func), kwargs or {}
+                bad = ("lift_fresh" in name or "_local_scalar_dense" in name or "nonzero" in name
+                       or ("_to_copy" in name and "device" in kw))
+                if bad:
+                    stack = traceback.extract_stack()
+                    if not any("to_torch" in (f.line or "") for f in stack[-8:]):
+                        mine = [f for f in stack if "fold_warp" in f.filename]
+                        f = mine[-1] if mine else stack[-2]
+                        self.hits.append(f"{name} at {f.filename}:{f.lineno}: {f.line}")
+                return func(*args, **kw)
+
+        spy = Spy()
+        spy.hits = []
+        return spy
+
+
+@pytest.mark.parametrize("mode", ["residual", "baseline", "imitator"])
+def test_the_step_takes_no_host_data_and_reads_nothing_back(make_env, mode):
+    """What a captured CUDA step requires, checked on the CPU: no tensor from Python values, no copy
+    across devices, no value read back, in any stage of the step (with resets and the field's latent)."""
+    from fold_warp.field.encoder import FieldEncoder, field_latent_fn
+
+    env = make_env(nworld=8, mode=mode, term_pos=0.01, min_episode=30)
+    env.latent_fn = field_latent_fn(FieldEncoder())
+    a = torch.rand((8, env.action_dim), generator=torch.Generator().manual_seed(0)) * 2 - 1
+    for _ in range(2):  # the first steps build the lazily created state
+        env.step(a)
+    env.t[:4] = env.T - 3  # half the worlds reach the clip's end inside the spied steps
+    spy = _HostDataSpy()
+    dones = []
+    with spy:
+        for _ in range(6):
+            dones.append(env._step(a)[2])
+    assert int(torch.stack(dones).sum()) > 0  # resets ran inside the spied steps
+    assert spy.hits == [], "\n".join(sorted(set(spy.hits)))
+
+
 # ------------------------------------------------------------------ CUDA
 def _cuda_envs(env_setup, device="cuda", nworld=64, **kw):
     """The captured env and two eager twins (the second measures how far two eager runs drift apart:

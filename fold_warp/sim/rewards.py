@@ -34,6 +34,8 @@ released training configuration).
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 REWARD_WEIGHTS = {
@@ -134,7 +136,7 @@ def contact_reward(acc_pos, acc_w, ref, slot_side, scale: float = 10.0, eps: flo
     d = (c - ref[..., None, :3].nan_to_num(0.0)).norm(dim=-1)
     both = robot_has & demo_has
     one = robot_has ^ demo_has
-    r = torch.where(both, torch.exp(-scale * d), torch.where(one, torch.exp(torch.tensor(-scale)), torch.ones_like(d)))
+    r = torch.where(both, torch.exp(-scale * d), torch.where(one, math.exp(-scale), torch.ones_like(d)))
     # the mean over the parts of each side's slot mean, over the sides that have slots, as masked sums
     # (no boolean indexing: that synchronises with the host, and the step is captured as a graph)
     w = torch.stack([slot_side == side for side in (0, 1)]).to(r.dtype)  # (2, S)

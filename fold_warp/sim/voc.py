@@ -306,7 +306,7 @@ class ObjectMassTable:
 
         W = len(alpha)
         up = torch.zeros(W, 3, dtype=torch.float32, device=alpha.device)
-        up[:, 2] = g
+        up[:, 2].fill_(g)  # (`up[:, 2] = g` makes a host tensor of g first)
         com_w = quat_apply(quat, self._lerp(self.t_com, alpha, lookup))
         up_b = quat_apply_inv(quat, up)
         out = torch.zeros(W, 7, dtype=torch.float32, device=alpha.device)
