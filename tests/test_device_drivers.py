@@ -81,11 +81,18 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
     for r in res["rows"]:
         assert 0.0 <= r["sr"] <= 1.0 and r["pos_cm"] >= 0 and r["joint_deg"] >= 0
     assert res["budget"]["epochs"] == {"residual": 3, "baseline": 3, "imitator": 2, "encoder": 2}
-    assert res["budget"]["overrides"]["voc.decay"] == 0.7  # the grid's own schedule under the tiny overrides
+    assert res["budget"]["overrides"]["voc.decay"] == 0.8  # the grid's own schedule under the tiny overrides
     c = res["curves"]["residual"]
     assert len(c["epoch"]) == 3 and c["voc/kp_upper"][-1] == 0.0  # forced to zero at epoch 1
     assert c["eval/sr"][0] is not None and c["eval/sr"][1] is None  # the probe at the first epoch, then every 100
     bar = res["bar"]
     assert bar["fold_sr_gain"] == res["rows"][1]["sr"] - res["rows"][0]["sr"]
     assert bar["passed"] == (bar["fold_passed"] and bar["baseline_above_replay"])
+    # a check cut off: --partial rebuilds the curves from the run folders alone, without evaluating
+    part = tmp_path / "partial.json"
+    assert mod.main(["--root", str(synth_root), "--run-root", str(tmp_path / "runs"), "--partial", "cpu",
+                     "--out", str(part)]) == 0
+    p = json.loads(part.read_text())
+    assert p["partial"] is True and p["rows"] == [] and p["bar"] is None and part.with_suffix(".png").exists()
+    assert p["curves"]["residual"] == res["curves"]["residual"] and p["epochs"]["imitator"] == 2
     assert out.with_suffix(".png").stat().st_size > 10_000

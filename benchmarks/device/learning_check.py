@@ -18,6 +18,8 @@ CPU test (tests/test_device_drivers.py).
     python benchmarks/device/learning_check.py --root DEMOS --device cuda --out $OUT/learning_check.json
         [--grid configs/sweeps/learning_check.yaml] [--run-root R] [--split] [--override key=value ...]
         [--eval-steps N]   (fewer than the whole clip: quick checks only)
+    python benchmarks/device/learning_check.py --root DEMOS --run-root R --partial "NVIDIA H200" --out ...
+        (a check cut off: the curves of R's runs so far, without evaluating)
 """
 
 from __future__ import annotations
@@ -145,15 +147,27 @@ def check(grid, device, steps=None) -> dict:
             "budget": {"overrides": grid["overrides"], "epochs": epochs}, "rows": rows, "bar": bar, "curves": curves}
 
 
+def partial(grid, device_name: str) -> dict:
+    """learning_check.json's body from the run folders alone, for a check that did not finish (the
+    machine went back mid-training): every stage's curves so far, no rows and no bar."""
+    hand, task = grid["hands"][0], grid["tasks"][0]
+    base = Path(grid["run_root"]) / hand / task
+    curves = {p.name: _curves(p) for p in sorted(base.iterdir()) if (p / "scalars.jsonl").exists()} if base.is_dir() else {}
+    return {"device_name": device_name, "hand": hand, "task": task, "partial": True, "budget": grid.get("overrides"),
+            "epochs": {st: len(c["epoch"]) for st, c in curves.items()}, "rows": [], "curves": curves, "bar": None}
+
+
 def plot(result, path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = (("reward/task", "task reward"), ("voc/kp_upper", "VOC kp (upper)"), ("eval/sr", "zero-assistance SR"),
-              ("loss/lr", "actor learning rate"), ("loss/approx_kl", "KL"), ("eval/joint_deg", "lid error (deg)"))
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    panels = (("reward/task", "task reward"), ("voc/kp_upper", "VOC kp (upper)"),
+              ("episode/mean_length", "episode length (steps)"), ("eval/sr", "zero-assistance SR"),
+              ("loss/lr", "actor learning rate"), ("loss/approx_kl", "KL"), ("eval/pos_cm", "zero-assistance pos. (cm)"),
+              ("eval/joint_deg", "lid error (deg)"))
+    fig, axes = plt.subplots(2, 4, figsize=(17, 7))
     for ax, (k, title) in zip(axes.ravel(), panels):
         for st, c in result["curves"].items():
             pts = [(e, v) for e, v in zip(c.get("epoch", []), c.get(k, [])) if v is not None]
@@ -168,7 +182,8 @@ def plot(result, path) -> None:
         if k == "loss/lr":
             ax.set_yscale("log")
         ax.legend(fontsize=7)
-    fig.suptitle(f"learning check: {result['hand']} + {result['task']} on {result['device_name']}")
+    what = " (partial: training did not finish)" if result.get("partial") else ""
+    fig.suptitle(f"learning check: {result['hand']} + {result['task']} on {result['device_name']}{what}")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -183,11 +198,19 @@ def main(argv=None) -> int:
     ap.add_argument("--split", action="store_true", help="the methods' stages as concurrent processes")
     ap.add_argument("--override", action="append", default=[], help="key=value on top of the grid's overrides")
     ap.add_argument("--eval-steps", type=int, default=None, help="evaluate this many steps (default: the whole clip)")
+    ap.add_argument("--partial", metavar="DEVICE_NAME", default=None,
+                    help="no training: the curves of the runs under --run-root so far (a check cut off), on DEVICE_NAME")
     ap.add_argument("--out", default="learning_check.json")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     grid = _grid(a.grid, a.run_root, a.override)
+    if a.partial:
+        result = partial(grid, a.partial)
+        out.write_text(json.dumps(result, indent=2))
+        plot(result, out.with_suffix(".png"))
+        print("partial:", json.dumps(result["epochs"]))
+        return 0
     t0 = time.time()
     times = _train(grid, a.root, a.device, a.split, out.parent)
     result = check(grid, a.device, a.eval_steps)

@@ -1,9 +1,12 @@
 # The learning check of issue 25 (benchmarks/device/learning_check.py): does FoLD beat replaying its
 # imitator on one GPU call? allegro + box-30-230, the paper preset at 4096 worlds with a faster VOC
-# schedule than the paper's so that the curriculum itself can reach zero in a short run (wait 20
-# epochs, a decay every >= 4 epochs of x0.7: 80 -> 0.05 in 21 decays, ~105 epochs at the earliest;
-# forced to zero at 150 otherwise; then 60 epochs at zero assistance), 5 critic-only epochs (not 20),
-# a zero-assistance probe every 10 epochs. Not the paper's budget (1000 / 5000 epochs).
+# schedule than the paper's (x0.9 every >= 40 epochs after 100), so that the assistance falls far in a
+# short run: wait 20 epochs, then a decay of x0.8 every >= 6 epochs while the gate passes (80 -> 4.4 in
+# 13 decays, ~100 epochs at the earliest), forced to zero at 150, then 60 epochs at zero assistance;
+# 5 critic-only epochs (not 20), a zero-assistance probe every 10 epochs. Not the paper's budget
+# (1000 / 5000 epochs). The H200 run of 2026-12-23 (benchmarks/results/h200_2026-12-23/) used x0.7
+# every >= 4 epochs: two decays 4 epochs apart took both methods from 80 to 39.2, episodes fell from
+# ~250 steps to 26, the residual did not recover in 90 epochs and the baseline took ~90.
 #   python benchmarks/device/learning_check.py --root DEMOS --device cuda --split --out $OUT/learning_check.json
 hands: [allegro]
 tasks: [box-30-230-s01-use_01]
@@ -13,4 +16,4 @@ run_root: runs/learning_check
 overrides: {epochs.imitator: 120, epochs.encoder: 60, epochs.residual: 220, epochs.baseline: 220,
             forced_zero_epoch: 150, after_zero_epochs: 60, checkpoint_every: 20, eval_every: 10,
             bc_warmstart_steps: 1000, ppo.critic_warmup_epochs: 5,
-            voc.wait_epochs: 20, voc.min_spacing: 4, voc.decay: 0.7}
+            voc.wait_epochs: 20, voc.min_spacing: 6, voc.decay: 0.8}
