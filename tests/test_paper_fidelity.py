@@ -256,6 +256,7 @@ def test_ablation_without_voc_gets_the_whole_budget(stage1):
     s = train("residual", TrainConfig(run_dir=str(base / "residual"), epochs=3, **{**kw, "overrides": ov}),
               progress=False)
     assert s["epochs"] == 1 and s["voc_zero_epoch"] == 0  # VOC forced to zero at 0: e0 + 1 epochs
+    assert s["step_mode"] == "eager"  # the summary says how the step ran (on CUDA: captured, or why not)
 
 
 def test_baseline_has_no_warm_start_unless_asked(stage1):

@@ -108,6 +108,17 @@ def test_state_dict_round_trip_keeps_the_draws(make_env):
         other.load_state_dict(s)
 
 
+def test_step_graph_status_says_how_the_step_ran():
+    from fold_warp.env.step_graph import StepGraph
+
+    g = StepGraph(env=None)
+    assert g.status() == "not captured yet"
+    g.replays = 3
+    assert g.status() == "captured (3 replays)"
+    g.failed = "RuntimeError: no"
+    assert g.status() == "eager: RuntimeError: no"
+
+
 class _HostDataSpy:
     """A torch dispatch mode that records the ops by which host data enters a step: a tensor made from
     Python values (`torch.tensor`, a list), a copy to another device, a value read back (`.item()`).
@@ -215,7 +226,8 @@ def _compare_captured_with_eager(envs, steps: int = 40, decay_at: int = 15, late
             assert dev <= 10 * drift + 2e-4, (k, dev, drift)
         n_done += int(de.sum())
     if dev.type == "cuda":
-        assert g_env.graph.failed is None and g_env.graph.replays >= steps - 5
+        assert g_env.graph.failed is None and g_env.graph.replays >= steps - 5, g_env.step_mode
+        assert g_env.step_mode.startswith("captured (") and e_env.step_mode == "eager"
     return strict, n_done
 
 

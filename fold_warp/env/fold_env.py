@@ -217,6 +217,12 @@ class FoldEnv(EnvTables):
         view = observations(self, self.t, q, v, ref_obj, hands, self.r_anchors[self.t.long().clamp(max=self.T - 1)])
         return torch.cat([obs, view], 1)
 
+    @property
+    def step_mode(self) -> str:
+        """How the control step runs: ``eager`` (CPU, or ``EnvConfig.cuda_graph`` off), else the
+        CUDA graph's `StepGraph.status` (``captured (N replays)``, ``eager: <the capture's error>``)."""
+        return "eager" if self.graph is None else self.graph.status()
+
     # ------------------------------------------------------------------ step
     def step(self, actions):
         """One control step: (obs, reward, done, info). Every launch runs on the environment's device."""

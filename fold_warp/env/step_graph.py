@@ -45,6 +45,13 @@ class StepGraph:
         self.replays = 0
         self._in = self._out = None
 
+    def status(self) -> str:
+        """How the step ran: ``captured`` (with the replay count), ``eager: <why>`` after a failed capture,
+        or ``not captured yet``."""
+        if self.failed is not None:
+            return f"eager: {self.failed}"
+        return f"captured ({self.replays} replays)" if self.replays else "not captured yet"
+
     def invalidate(self) -> None:
         """Drop the graph (a buffer it reads was replaced): the next step runs eagerly, the one after
         is captured again."""

@@ -352,7 +352,8 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
                "wall_s": time.time() - t_start, "final_mean_reward": mean_r,
                "selected_checkpoint": str(run / "checkpoints" / ("best.pt" if sel["best"]["epoch"] else "policy.pt")),
                "best": sel["best"], "voc_zero_epoch": sel["e_zero"], "voc_history": env.voc.history,
-               "bc_warmstart_steps": bc_steps}  # the run's setting (a resume does not repeat the warm start)
+               "bc_warmstart_steps": bc_steps,  # the run's setting (a resume does not repeat the warm start)
+               "step_mode": env.step_mode}  # captured as a CUDA graph, or eager and why
     summary["processes"] = D.world_size()
     summary = C.json_safe(summary)  # strict JSON: a NaN mean (no finished episode) is null
     if D.is_main():
