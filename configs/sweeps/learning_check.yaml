@@ -6,14 +6,16 @@
 # 5 critic-only epochs (not 20), a zero-assistance probe every 10 epochs. Not the paper's budget
 # (1000 / 5000 epochs). The H200 run of 2026-12-23 (benchmarks/results/h200_2026-12-23/) used x0.7
 # every >= 4 epochs: two decays 4 epochs apart took both methods from 80 to 39.2, episodes fell from
-# ~250 steps to 26, the residual did not recover in 90 epochs and the baseline took ~90.
+# ~250 steps to 26 (the task-reward termination), the residual did not recover in 90 epochs and the
+# baseline took ~90; its 120-epoch imitator was still improving (imitation reward 0.59 -> 0.73 over
+# epochs 10-119, entropy falling), so the imitator now gets 300 epochs (~20 M env steps).
 #   python benchmarks/device/learning_check.py --root DEMOS --device cuda --split --out $OUT/learning_check.json
 hands: [allegro]
 tasks: [box-30-230-s01-use_01]
 methods: [fold, dexmachina]
 preset: paper
 run_root: runs/learning_check
-overrides: {epochs.imitator: 120, epochs.encoder: 60, epochs.residual: 220, epochs.baseline: 220,
+overrides: {epochs.imitator: 300, epochs.encoder: 60, epochs.residual: 220, epochs.baseline: 220,
             forced_zero_epoch: 150, after_zero_epochs: 60, checkpoint_every: 20, eval_every: 10,
             bc_warmstart_steps: 1000, ppo.critic_warmup_epochs: 5,
             voc.wait_epochs: 20, voc.min_spacing: 6, voc.decay: 0.8}
