@@ -139,3 +139,21 @@ def test_scaled_lid_error_rises_as_the_level_falls(synth_root):
     hinge = [rows[lv]["force_mean"][2] for lv in levels]
     assert hinge[-1] == 0.0 and all(b < a for a, b in zip(hinge, hinge[1:])), hinge
     assert all(r["nan_worlds"] == 0 for r in rows.values())
+
+
+def test_residual_authority_rows_survive_with_assistance_and_fail_without():
+    """The residual-authority diagnostic (benchmarks/residual_authority.py) on the learning check's cell
+    (allegro + the synthetic box-30-230, lifted mid-clip): with full assistance the reference actions
+    survive (nearly) the whole horizon from random starts; with none the training's terminations end
+    them far earlier; each row is counted in steps within the horizon."""
+    from fold_warp.env.check import residual_authority_rows
+    from fold_warp.profiling import field_setup
+
+    scene, clip, ref = field_setup("allegro", "box-30-230-s01-use_01", 16)
+    rows = residual_authority_rows(scene, clip, ref, levels=(1.0, 0.0), offsets=(0.0, 0.1), nworld=4, steps=40,
+                                   device="cpu")
+    assert [(r["level"], r["finger_offset"]) for r in rows] == [(1.0, 0.0), (1.0, 0.1), (0.0, 0.0), (0.0, 0.1)]
+    full, none = rows[0], rows[2]
+    assert full["steps_mean"] >= 36.0 and full["task_per_step"] > 0.6
+    assert none["steps_mean"] < 0.75 * full["steps_mean"] and 1 <= none["steps_median"] <= 40
+    assert all(0.0 <= r["task_per_step"] <= 1.0 and 1 <= r["steps_mean"] <= 40 for r in rows)
