@@ -2,9 +2,12 @@
 synchronisation, state updated in place; on CUDA (pytest -m gpu) the captured step against the eager one
 and the eager step under torch's sync detector."""
 
+import traceback
+
 import numpy as np
 import pytest
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
 
 from fold_warp.env.draws import WorldDraws, mix64
 
@@ -119,36 +122,29 @@ def test_step_graph_status_says_how_the_step_ran():
     assert g.status() == "eager: RuntimeError: no"
 
 
-class _HostDataSpy:
+class _HostDataSpy(TorchDispatchMode):
     """A torch dispatch mode that records the ops by which host data enters a step: a tensor made from
     Python values (`torch.tensor`, a list), a copy to another device, a value read back (`.item()`).
     On CUDA the first two are host-to-device copies that a graph capture refuses ("Cannot copy between
     CPU and CUDA tensors during CUDA graph capture", the H200 run of 2026-12-23) and the eager step
-    waits on; the last, like a boolean mask's `nonzero`, synchronises. Zero-copy views of Warp arrays (`wp.to_torch`) are not counted."""
+    waits on; the last, like a boolean mask's `nonzero`, synchronises. Zero-copy views of Warp arrays
+    (`wp.to_torch`) are not counted."""
 
-    def __new__(cls):
-        import traceback
+    def __init__(self):
+        super().__init__()
+        self.hits = []
 
-        from torch.utils._python_dispatch import TorchDispatchMode
-
-        class Spy(TorchDispatchMode):
-            hits: list = []
-
-            def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-                name, kw = str(func), kwargs or {}
-                bad = ("lift_fresh" in name or "_local_scalar_dense" in name or "nonzero" in name
-                       or ("_to_copy" in name and "device" in kw))
-                if bad:
-                    stack = traceback.extract_stack()
-                    if not any("to_torch" in (f.line or "") for f in stack[-8:]):
-                        mine = [f for f in stack if "fold_warp" in f.filename]
-                        f = mine[-1] if mine else stack[-2]
-                        self.hits.append(f"{name} at {f.filename}:{f.lineno}: {f.line}")
-                return func(*args, **kw)
-
-        spy = Spy()
-        spy.hits = []
-        return spy
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        name, kw = str(func), kwargs or {}
+        bad = ("lift_fresh" in name or "_local_scalar_dense" in name or "nonzero" in name
+               or ("_to_copy" in name and "device" in kw))
+        if bad:
+            stack = traceback.extract_stack()
+            if not any("to_torch" in (f.line or "") for f in stack[-8:]):
+                mine = [f for f in stack if "fold_warp" in f.filename]
+                f = mine[-1] if mine else stack[-2]
+                self.hits.append(f"{name} at {f.filename}:{f.lineno}: {f.line}")
+        return func(*args, **kw)
 
 
 @pytest.mark.parametrize("mode", ["residual", "baseline", "imitator"])

@@ -86,6 +86,13 @@ def voc_level_table(hand, task, root, controller="stable_pd", levels=(1.0, 0.3, 
     return voc_level_rows(scene, clip, ref, controller, levels, nworld, steps, device, seed, nconmax)
 
 
+def _hold_level(env, cfg, level: float) -> None:
+    """Every world's VOC gains at `level` x the config's (kp, kv), the force range the config's (zero at
+    level 0), whatever the curriculum drew."""
+    env.kp_gain[:], env.kv_gain[:] = level * cfg.kp, level * cfg.kv
+    env.force_range[:] = cfg.force_range if level > 0 else 0.0
+
+
 def voc_level_rows(scene, clip, ref, controller="stable_pd", levels=(1.0, 0.3, 0.1, 0.01, 0.0), nworld=4, steps=None,
                    device=None, seed=0, nconmax=128) -> dict:
     """For each assistance level, the hands parked away and every world's gains fixed at that level
@@ -109,8 +116,7 @@ def voc_level_rows(scene, clip, ref, controller="stable_pd", levels=(1.0, 0.3, 0
                       VOCCurriculum(clip.demo.T, cfg))
         err, frc = [], []
         for _ in range(steps):
-            env.kp_gain[:], env.kv_gain[:] = level * cfg.kp, level * cfg.kv
-            env.force_range[:] = cfg.force_range if level > 0 else 0.0
+            _hold_level(env, cfg, level)
             _, _, _, info = env.step(env.reference_action())
             err.append(torch.stack([100 * info["pos_err"], info["rot_err_deg"], info["joint_err_deg"]], 1))
             f = env.views["qfrc_applied"][:, env.voc_dofs].abs()
@@ -150,8 +156,7 @@ def residual_authority_rows(scene, clip, ref, levels=(0.7, 0.49, 0.0), offsets=(
             end = torch.full((nworld,), float(steps), device=env.tdev)
             task = torch.zeros(nworld, device=env.tdev)
             for k in range(steps):
-                env.kp_gain[:], env.kv_gain[:] = level * cfg.kp, level * cfg.kv
-                env.force_range[:] = cfg.force_range if level > 0 else 0.0
+                _hold_level(env, cfg, level)
                 a = env.reference_action()
                 o = 0
                 for s in range(2):
