@@ -119,18 +119,23 @@ def test_resume_on_cuda(cuda_runs):
     from fold_warp.train import TrainConfig, train
 
     base, kw, _ = cuda_runs
-    a = TrainConfig(run_dir=str(base / "imit_a"), epochs=3, **kw)
-    train("imitator", a, progress=False)
+    for name in ("imit_a", "imit_a2"):  # two uninterrupted runs: how far the GPU alone moves the result
+        train("imitator", TrainConfig(run_dir=str(base / name), epochs=3, **kw), progress=False)
     b = TrainConfig(run_dir=str(base / "imit_b"), epochs=2, **kw)
     train("imitator", b, progress=False)
     b.epochs = 3  # a larger budget on resume: allowed with override_config (run_folder.RESUME_SAFE_KEYS)
     s = train("imitator", b, resume=True, progress=False, override_config=True)
     assert s["epochs"] == 3
-    pa = torch.load(base / "imit_a" / "checkpoints" / "policy.pt", weights_only=False)["policy"]
-    pb = torch.load(base / "imit_b" / "checkpoints" / "policy.pt", weights_only=False)["policy"]
-    # same seed: equal up to the GPU's non-associative sums (contact order, atomics)
+    load = lambda n: torch.load(base / n / "checkpoints" / "policy.pt", weights_only=False)["policy"]  # noqa: E731
+    pa, pa2, pb = load("imit_a"), load("imit_a2"), load("imit_b")
+    # same seed: equal up to the GPU's non-associative sums (MuJoCo-Warp's contact order comes from
+    # atomics, and contact dynamics amplify it: the H100 of 2026-12-23 saw 0.016 on one weight after
+    # 3 epochs), so the resumed run must stay as close to the uninterrupted one as a second
+    # uninterrupted run is
     for k in pa:
-        torch.testing.assert_close(pb[k].float(), pa[k].float(), atol=5e-3, rtol=5e-3)
+        drift = float((pa2[k].float() - pa[k].float()).abs().max())
+        err = float((pb[k].float() - pa[k].float()).abs().max())
+        assert err <= 3.0 * drift + 5e-3, (k, err, drift)
 
 
 def test_evaluation_and_usd_export_of_a_cuda_run(cuda_runs, tmp_path):

@@ -267,7 +267,31 @@ def test_encoder_pooling_matches_the_masked_reference(layout):
         z = enc(t(pos), t(nrm), t(force), t(active, torch.bool), pt)
         z_ref = enc.head(torch.as_tensor(ref, dtype=torch.float32))
     np.testing.assert_allclose(z.numpy(), z_ref.numpy(), rtol=1e-5, atol=1e-5)
-    assert enc._sel_cache[0] is pt  # computed once for this part tensor
+    assert enc._sel_cache[id(pt)][0] is pt  # computed once for this part tensor
+
+
+def test_encoder_keeps_each_part_tensors_selections_while_another_env_uses_it():
+    """One encoder serves the training env and its probe env (two part tensors, alternately): each
+    keeps its own selections, so nothing is recomputed (a host read) inside a captured step and a
+    gather's index tensor that a CUDA graph reads is never freed (the single-entry cache freed it: the
+    H100 learning check of 2026-12-23 died of an out-of-bounds gather)."""
+    import gc
+    import weakref
+
+    from fold_warp.field.encoder import FieldEncoder
+
+    enc = FieldEncoder(16, hidden=8)
+    rng = np.random.default_rng(3)
+    parts = [torch.as_tensor(rng.permutation(np.arange(n) >= n // 3).astype(np.int64)) for n in (37, 37)]
+    first = enc._selections(parts[0])
+    index = weakref.ref(first[1].__defaults__[0])  # the gather's index tensor (a shuffled layout)
+    for _ in range(3):
+        assert enc._selections(parts[1]) is enc._selections(parts[1])
+        gc.collect()
+        assert enc._selections(parts[0]) is first and index() is not None
+    with torch.no_grad():
+        x = torch.randn(2, 37, 4)
+        torch.testing.assert_close(first[1](x), x[:, parts[0] == 0])
 
 
 def test_profile_times_the_paper_ppo_update():

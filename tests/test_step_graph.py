@@ -7,6 +7,7 @@ import traceback
 import numpy as np
 import pytest
 import torch
+from torch.overrides import TorchFunctionMode
 from torch.utils._python_dispatch import TorchDispatchMode
 
 from fold_warp.env.draws import WorldDraws, mix64
@@ -147,25 +148,63 @@ class _HostDataSpy(TorchDispatchMode):
         return func(*args, **kw)
 
 
-@pytest.mark.parametrize("mode", ["residual", "baseline", "imitator"])
-def test_the_step_takes_no_host_data_and_reads_nothing_back(make_env, mode):
+_FACTORIES = {torch.eye, torch.zeros, torch.ones, torch.empty, torch.full, torch.arange, torch.linspace,
+              torch.rand, torch.randn, torch.randint, torch.tensor, torch.as_tensor, torch.from_numpy}
+_READS = {torch.Tensor.cpu, torch.Tensor.numpy, torch.Tensor.tolist, torch.Tensor.item}
+
+
+class _HostTensorSpy(TorchFunctionMode):
+    """What `_HostDataSpy` cannot see on the CPU, where a host tensor *is* a device tensor: a factory
+    call without a `device` (`torch.eye(3)` is a host tensor on a CUDA run, and its `.to(pos)` a copy
+    that on the CPU dispatches nothing), a tensor from a numpy array, and a `.cpu()` / `.numpy()` /
+    `.tolist()` / `.item()` read (no-ops on the CPU; on CUDA a copy a capture refuses, the H100 run of
+    2026-12-23's "Cannot copy between CPU and CUDA tensors" from the field encoder's cache)."""
+
+    def __init__(self):
+        super().__init__()
+        self.hits = []
+
+    def __torch_function__(self, func, types, args=(), kwargs=None):
+        kw = kwargs or {}
+        bad = func in _READS or (func in _FACTORIES and kw.get("device") is None
+                                 and not (func is torch.as_tensor and args and isinstance(args[0], torch.Tensor)))
+        if bad:
+            stack = traceback.extract_stack()
+            mine = [f for f in stack if "fold_warp" in f.filename]
+            if mine and not any("to_torch" in (f.line or "") for f in stack[-8:]):
+                f = mine[-1]
+                self.hits.append(f"{getattr(func, '__name__', func)} at {f.filename}:{f.lineno}: {f.line}")
+        return func(*args, **kw)
+
+
+@pytest.mark.parametrize("mode,extra", [("residual", {}), ("baseline", {}), ("imitator", {}),
+                                        ("residual", {"random_start": True, "field": True}),
+                                        ("residual", {"random_start": True, "field": True, "hands_away": True}),
+                                        ("baseline", {"rewards": "chord", "finger_action": "residual", "field": False})],
+                         ids=["residual", "baseline", "imitator", "residual-random-field", "residual-hands-away", "chord"])
+def test_the_step_takes_no_host_data_and_reads_nothing_back(make_env, mode, extra):
     """What a captured CUDA step requires, checked on the CPU: no tensor from Python values, no copy
-    across devices, no value read back, in any stage of the step (with resets and the field's latent)."""
+    across devices, no value read back, in any stage of the step (with resets and the field's latent),
+    in every configuration the GPU capture tests use, CHORD's rewards included; and a second env
+    sharing the same encoder (as the training's probe env does) steps in between."""
     from fold_warp.field.encoder import FieldEncoder, field_latent_fn
 
-    env = make_env(nworld=8, mode=mode, term_pos=0.01, min_episode=30)
-    env.latent_fn = field_latent_fn(FieldEncoder())
+    env = make_env(nworld=8, mode=mode, term_pos=0.01, min_episode=30, **extra)
+    other = make_env(nworld=1, mode=mode, term_pos=0.01, min_episode=30, **extra)
+    env.latent_fn = other.latent_fn = field_latent_fn(FieldEncoder())
     a = torch.rand((8, env.action_dim), generator=torch.Generator().manual_seed(0)) * 2 - 1
     for _ in range(2):  # the first steps build the lazily created state
         env.step(a)
+        other.step(a[:1])
     env.t[:4] = env.T - 3  # half the worlds reach the clip's end inside the spied steps
-    spy = _HostDataSpy()
+    spy, tspy = _HostDataSpy(), _HostTensorSpy()
     dones = []
-    with spy:
+    with spy, tspy:
         for _ in range(6):
             dones.append(env._step(a)[2])
     assert int(torch.stack(dones).sum()) > 0  # resets ran inside the spied steps
-    assert spy.hits == [], "\n".join(sorted(set(spy.hits)))
+    hits = spy.hits + tspy.hits
+    assert hits == [], "\n".join(sorted(set(hits)))
 
 
 # ------------------------------------------------------------------ CUDA
@@ -217,9 +256,9 @@ def _compare_captured_with_eager(envs, steps: int = 40, decay_at: int = 15, late
             torch.testing.assert_close(og, oe, atol=2e-4, rtol=2e-4)
             torch.testing.assert_close(rg, re_, atol=2e-4, rtol=2e-4)
             torch.testing.assert_close(ig["episode_return"], ie["episode_return"], atol=2e-3, rtol=2e-4)
-        else:
-            dev = max(_max_dev(og, oe), _max_dev(rg, re_))
-            assert dev <= 10 * drift + 2e-4, (k, dev, drift)
+        else:  # (not `dev`: that name is the device the next step's actions are drawn on)
+            err = max(_max_dev(og, oe), _max_dev(rg, re_))
+            assert err <= 10 * drift + 2e-4, (k, err, drift)
         n_done += int(de.sum())
     if dev.type == "cuda":
         assert g_env.graph.failed is None and g_env.graph.replays >= steps - 5, g_env.step_mode

@@ -270,9 +270,7 @@ def _as_warp_int_mask(mask, nworld: int, device):
         t = mask.reshape(-1).to(torch.int32).contiguous()
         if t.numel() != nworld:
             raise AllocationError(f"reset_worlds: mask has {t.numel()} entries, expected {nworld}")
-        if str(device).startswith("cuda"):
-            return wp.from_torch(t.to(wp.device_to_torch(device)), dtype=wp.int32)
-        mask = t.cpu().numpy()
+        return wp.from_torch(t.to(wp.device_to_torch(device)), dtype=wp.int32)  # zero-copy on the CPU too
     m = np.asarray(mask).reshape(-1).astype(np.int32)
     if m.size != nworld:
         raise AllocationError(f"reset_worlds: mask has {m.size} entries, expected {nworld}")

@@ -57,10 +57,16 @@ class FieldEncoder(nn.Module):
         return [mean, h.amax(1), wmean]
 
     def _selections(self, part):
-        """All anchors, part 0's, part 1's: as views (a part's anchors contiguous, as the anchor sampler
-        lays them out) or gathers. Computed once per part tensor and cached (the host read it needs
-        must not happen inside a captured step: the warm-up step fills the cache)."""
-        c = getattr(self, "_sel_cache", None)
+        """All anchors, part 0's, part 1's: as views (a part's anchors contiguous) or gathers (the
+        anchor samplers draw faces at random, so usually gathers). Computed once per part tensor and
+        cached for the life of the encoder, one entry per part tensor: the host read it needs must not
+        happen inside a captured step (the warm-up step fills the entry), and a gather's index tensor
+        must outlive every CUDA graph that reads it. One encoder serves several envs (the training's,
+        its probe's); a single-entry cache made the probe's entry replace the training env's, freeing
+        the index tensor its captured step still read (the H100 learning check of 2026-12-23 died of
+        an out-of-bounds gather at the residual's second epoch)."""
+        cache = self.__dict__.setdefault("_sel_cache", {})
+        c = cache.get(id(part))
         if c is not None and c[0] is part and c[1] == part._version:
             return c[2]
         p = part.detach().cpu().numpy()
@@ -72,7 +78,7 @@ class FieldEncoder(nn.Module):
             else:
                 it = torch.as_tensor(idx, dtype=torch.long, device=part.device)
                 sels.append(lambda x, it=it: x.index_select(1, it))
-        self._sel_cache = (part, part._version, sels)
+        cache[id(part)] = (part, part._version, sels)  # holds `part`: its id is not reused meanwhile
         return sels
 
     def decode(self, z, pos, nrm, part):

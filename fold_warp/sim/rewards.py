@@ -209,8 +209,9 @@ def part_keypoint_reward(pos, quat, alpha, rpos, rquat, ralpha, var: float = 0.1
     the hinge by alpha): mean over 6 keypoints at +-1 m along each part's axes of exp(-d^2 / var)."""
     from fold_warp.kernels.types import HINGE_AXIS
 
-    axes = torch.cat([torch.eye(3), -torch.eye(3)]).to(pos)  # (6, 3)
-    ax = torch.tensor(HINGE_AXIS).to(pos)
+    eye = torch.eye(3, dtype=pos.dtype, device=pos.device)  # made on the device: a capturable step
+    axes = torch.cat([eye, -eye])  # (6, 3)          takes no host tensor (tests/test_step_graph.py)
+    ax = HINGE_AXIS[0] * eye[0] + HINGE_AXIS[1] * eye[1] + HINGE_AXIS[2] * eye[2]
 
     def points(p, q, a):
         h = torch.cat([torch.cos(0.5 * a)[:, None], torch.sin(0.5 * a)[:, None] * ax], -1)  # HINGE_AXIS * a
