@@ -26,12 +26,19 @@ log = logging.getLogger(__name__)
 
 
 def _clone(x):
+    """A copy of every tensor in `x` (a tensor, or tuples, lists and dicts of them): what a replay
+    hands out must not be the graph's static buffers, which the next replay overwrites. (The step's
+    (obs, reward, done, info) tuple was returned as it was: the rollout stored each step's observation
+    after the next replay had overwritten it with the next one, so every captured run of the H100 of
+    2026-12-23 trained on observations one step late: KL 11.6 with the actor frozen.)"""
     import torch
 
     if isinstance(x, torch.Tensor):
         return x.clone()
     if isinstance(x, dict):
         return {k: _clone(v) for k, v in x.items()}
+    if isinstance(x, (tuple, list)):
+        return type(x)(_clone(v) for v in x)
     return x
 
 
