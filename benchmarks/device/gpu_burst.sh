@@ -5,7 +5,8 @@
 # the GPU tests beside it (their timing does not matter; the check's throughput is shared with them).
 #   carry: .devwheels/c4 .devwheels/install.sh .wcache_sm90
 #   bash benchmarks/device/gpu_burst.sh        (GRIDS="a i": allegro + box and inspire + ketchup; T=test timeout;
-#                                               TESTS=paths and K=expression narrow the tests)
+#                                               TESTS=paths and K=expression narrow the tests; GRIDS=none: no check;
+#                                               KL=N: first the frozen-actor KL of an N-epoch imitator)
 # Later calls: OUT=$OUT/a MODE=wait W=560 bash benchmarks/device/gpu_check.sh (LC=/tmp/lc2 for the second).
 set -u
 cd "$(dirname "$0")/../.." || exit 1
@@ -23,6 +24,20 @@ for g in ${GRIDS:-a}; do
          bash benchmarks/device/gpu_check.sh ;;
   esac
 done
+if [ -n "${KL:-}" ]; then  # KL=N: N imitator epochs, the first 5 with the actor frozen: their KL must be ~0
+  [ -d /tmp/demos/raw_seqs ] || python3 -m fold_warp.cli demo synth --out /tmp/demos > /dev/null 2>&1
+  timeout 150 python3 -m fold_warp.cli -q train imitator --hand allegro --task box-30-230-s01-use_01 --root /tmp/demos \
+    --preset paper --run-dir /tmp/kl --epochs "$KL" --device cuda ppo.critic_warmup_epochs=5 > "$OUT/kl_train.log" 2>&1
+  python3 - << 'EOF' 2>&1 | tee "$OUT/frozen_actor_kl.txt"
+import json
+rows = [json.loads(line) for line in open("/tmp/kl/scalars.jsonl")]
+print("epoch approx_kl clip_frac lr (epochs 0-4: actor frozen)")
+for r in rows:
+    print(r["epoch"], round(r["loss/approx_kl"], 5), round(r["loss/clip_frac"], 4), "%.2e" % r["loss/lr"])
+print("step_mode:", json.load(open("/tmp/kl/summary.json")).get("step_mode"))
+EOF
+  tail -3 "$OUT/kl_train.log"
+fi
 timeout "${T:-420}" python3 -m pytest -m gpu ${TESTS:-tests} ${K:+-k "$K"} -q -p no:cacheprovider -rfE --tb=short --durations=10 2>&1 | tee "$OUT/gpu_tests.log" | tail -40
 tail -3 /tmp/lc/log 2>/dev/null
 exit 0
