@@ -288,6 +288,13 @@ def test_observations_against_numpy():
                                wrv, n(tb.r_finger_ctrl[tn]) - n(qpos[w, [9, 11, 12]]), d, [tt / (T - 1)], n(latent[w])])
         np.testing.assert_allclose(got[w], want, atol=2e-5)
     assert observations(tb, t, qpos, qvel, obj, hands, anchors).shape == (W, got.shape[1] - 4)
+    # a view (the imitator's: the same hands, another object and anchors) after the latent, the hand
+    # parts computed once: equal to the native observation of that object on its own
+    obj2 = object_state(qpos + 0.1, qvel - 0.2, slice(0, 7), slice(0, 6), 7, 6)
+    anchors2 = anchors + 0.05
+    both = observations(tb, t, qpos, qvel, obj, hands, anchors, latent, views=((obj2, anchors2),))
+    alone = observations(tb, t, qpos, qvel, obj2, hands, anchors2)
+    assert torch.equal(both, torch.cat([torch.as_tensor(got), alone], 1))
 
 
 # ------------------------------------------------------------------ terminations

@@ -207,15 +207,12 @@ class FoldEnv(EnvTables):
         """(W, D): the native observation, the latent (`latent_in_obs`), the imitator's view of the
         native part (`EnvConfig.imitator_view`; ``env.observations``)."""
         q, v, hands = self.views["qpos"], self.views["qvel"], self.hand_state()
-        obs = observations(self, self.t, q, v, self.object_state(), hands, self.anchor_world(),
-                           self.latent if self.latent_in_obs else None)
-        if not self.config.imitator_view:
-            return obs
-        import torch
-
-        ref_obj = reference_object_state(self, self.t, self.ep_start)
-        view = observations(self, self.t, q, v, ref_obj, hands, self.r_anchors[self.t.long().clamp(max=self.T - 1)])
-        return torch.cat([obs, view], 1)
+        views = ()
+        if self.config.imitator_view:  # the same hands (computed once), the object on its reference
+            views = ((reference_object_state(self, self.t, self.ep_start),
+                      self.r_anchors[self.t.long().clamp(max=self.T - 1)]),)
+        return observations(self, self.t, q, v, self.object_state(), hands, self.anchor_world(),
+                            self.latent if self.latent_in_obs else None, views)
 
     @property
     def step_mode(self) -> str:

@@ -54,23 +54,34 @@ def reference_object_state(tables, t, ep_start) -> ObjectState:
                        tb.r_alpha_vel[tv])
 
 
-def observations(tables, t, qpos, qvel, obj, hands, anchors, latent=None):
+def observations(tables, t, qpos, qvel, obj, hands, anchors, latent=None, views=()):
     """`tables` the env's, `t` (W,) the current clip steps, `obj`/`hands` state.ObjectState/HandState,
-    `anchors` (W, N, 3) world anchor positions, `latent` (W, L) or None."""
+    `anchors` (W, N, 3) world anchor positions, `latent` (W, L) or None; `views` more (obj, anchors)
+    pairs, each appended as another native part after the latent (the imitator's view: the same hands,
+    another object). The hand parts are computed once for all of them."""
     import torch
 
     tb = tables
     W = qpos.shape[0]
     tt = t.long().clamp(max=tb.T - 1)
     tn = (tt + 1).clamp(max=tb.T - 1)
-    rot_delta = R.quat_err_rotvec(tb.r_quat[tn], obj.quat)
-    wrot_delta = R.quat_err_rotvec(tb.r_wrist_quat[tn], hands.wquat).reshape(W, -1)
-    d = torch.cdist(hands.tips.reshape(W, -1, 3), anchors).min(-1).values
-    parts = [qpos[:, tb.finger_qpos], qvel[:, tb.finger_qvel], hands.wpos.reshape(W, -1), hands.wquat.reshape(W, -1),
-             obj.pos, obj.quat, obj.linvel, obj.angvel_b, obj.alpha[:, None], obj.alpha_vel[:, None],
-             tb.r_pos[tn] - obj.pos, rot_delta, (tb.r_alpha[tn] - obj.alpha)[:, None],
-             (tb.r_wrist_pos[tn] - hands.wpos).reshape(W, -1), wrot_delta,
-             tb.r_finger_ctrl[tn] - qpos[:, tb.finger_act_qpos], d, (tt.float() / max(tb.T - 1, 1))[:, None]]
+    tips = hands.tips.reshape(W, -1, 3)
+    hand_state = [qpos[:, tb.finger_qpos], qvel[:, tb.finger_qvel], hands.wpos.reshape(W, -1),
+                  hands.wquat.reshape(W, -1)]
+    hand_deltas = [(tb.r_wrist_pos[tn] - hands.wpos).reshape(W, -1),
+                   R.quat_err_rotvec(tb.r_wrist_quat[tn], hands.wquat).reshape(W, -1),
+                   tb.r_finger_ctrl[tn] - qpos[:, tb.finger_act_qpos]]
+    progress = (tt.float() / max(tb.T - 1, 1))[:, None]
+
+    def native(o, anc):
+        return hand_state + [o.pos, o.quat, o.linvel, o.angvel_b, o.alpha[:, None], o.alpha_vel[:, None],
+                             tb.r_pos[tn] - o.pos, R.quat_err_rotvec(tb.r_quat[tn], o.quat),
+                             (tb.r_alpha[tn] - o.alpha)[:, None]] + hand_deltas + [
+            torch.cdist(tips, anc).min(-1).values, progress]
+
+    parts = native(obj, anchors)
     if latent is not None:
         parts.append(latent)
+    for o, anc in views:
+        parts += native(o, anc)
     return torch.cat(parts, 1)
