@@ -9,11 +9,13 @@
 # ~250 steps to 26 (the task-reward termination), the residual did not recover in 90 epochs and the
 # baseline took ~90; its 120-epoch imitator was still improving (imitation reward 0.59 -> 0.73 over
 # epochs 10-119, entropy falling), so the imitator now gets 300 epochs (~20 M env steps).
-# The residual explores with sigma 0.27 on the action (residual_init_log_std 1.0; the paper fixes the
+# The residual explores with sigma 0.165 on the action (residual_init_log_std 0.5; the paper fixes the
 # scale 0.1, not the std; the preset's 0.0 gives 0.1): under the KL-adaptive rate a Gaussian mean moves
 # about sigma x sqrt(2 KL / dims) a dimension per epoch, so at sigma 0.1 the residual's +0.1 squeeze
 # (residual_authority.json) is ~50 epochs away; the H200 run's residual crept from 26.7 to 33 steps
-# in 70 epochs at kp 39.2 while the baseline (sigma 0.37) went from 35 to 156.
+# in 70 epochs at kp 39.2 while the baseline (sigma 0.37) went from 35 to 156. Noise costs task reward
+# (benchmarks/results/cpu_2026-12-23/residual_noise_cost.json, kp 20, actor frozen): 0.954 per step at
+# sigma 0.1, 0.884 at 0.165, 0.754 at 0.27 (close to the 0.6 termination), so not more.
 #   python benchmarks/device/learning_check.py --root DEMOS --device cuda --split --out $OUT/learning_check.json
 hands: [allegro]
 tasks: [box-30-230-s01-use_01]
@@ -23,4 +25,4 @@ run_root: runs/learning_check
 overrides: {epochs.imitator: 300, epochs.encoder: 60, epochs.residual: 220, epochs.baseline: 220,
             forced_zero_epoch: 150, after_zero_epochs: 60, checkpoint_every: 20, eval_every: 10,
             bc_warmstart_steps: 1000, ppo.critic_warmup_epochs: 5,
-            voc.wait_epochs: 20, voc.min_spacing: 6, voc.decay: 0.8, residual_init_log_std: 1.0}
+            voc.wait_epochs: 20, voc.min_spacing: 6, voc.decay: 0.8, residual_init_log_std: 0.5}
