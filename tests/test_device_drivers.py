@@ -82,6 +82,10 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
         assert 0.0 <= r["sr"] <= 1.0 and r["pos_cm"] >= 0 and r["joint_deg"] >= 0
     assert res["budget"]["epochs"] == {"residual": 3, "baseline": 3, "imitator": 2, "encoder": 2}
     assert res["budget"]["overrides"]["voc.decay"] == 0.8  # the grid's own schedule under the tiny overrides
+    assert set(res["stages"]) == {"imitator", "residual", "baseline"}  # each PPO stage's step and rollout health
+    for h in res["stages"].values():
+        # the grid's 5 critic warm-up epochs cover the tiny budget: the actor stays frozen, its KL ~0
+        assert h["step_mode"] == "eager" and 0.0 <= h["frozen_actor_kl_max"] < 1e-6, h
     c = res["curves"]["residual"]
     assert len(c["epoch"]) == 3 and c["voc/kp_upper"][-1] == 0.0  # forced to zero at epoch 1
     assert c["eval/sr"][0] is not None and c["eval/sr"][1] is None  # the probe at the first epoch, then every 100

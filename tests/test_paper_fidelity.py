@@ -316,3 +316,36 @@ def test_zero_assistance_probe_logs_the_learning_curve(stage1):
     res = evaluate(base / "probe" / "residual", episodes=1, device="cpu")
     assert rows[0]["eval/sr"] == pytest.approx(res["replay"]["aggregate"]["sr"], abs=1e-6)
     assert rows[0]["eval/pos_cm"] == pytest.approx(res["replay"]["aggregate"]["pos_cm"], rel=1e-4)
+
+
+@pytest.mark.parametrize("stale", [False, True], ids=["consistent", "static-buffer"])
+def test_the_critic_warmup_checks_that_the_rollout_is_what_the_policy_saw(stage1, monkeypatch, caplog, stale):
+    """With the actor frozen the update's KL is ~0 unless the stored rollout is not what the policy
+    acted on. `static-buffer` replays the H100 bug of 2026-12-23: every step returns one observation
+    tensor that the next step overwrites (the captured step's static output buffer), so each stored
+    observation is the next step's: the run warns and its summary's `frozen_actor_kl_max` says so."""
+    import logging
+
+    from fold_warp.env import FoldEnv
+    from fold_warp.train import train
+
+    if stale:
+        step = FoldEnv.step
+
+        def static_step(self, actions):
+            obs, r, done, info = step(self, actions)
+            buf = self.__dict__.setdefault("_static_obs", obs.clone())
+            buf.copy_(obs)
+            return buf, r, done, info
+
+        monkeypatch.setattr(FoldEnv, "step", static_step)
+    base, kw, TrainConfig = stage1
+    ov = {**kw["overrides"], "ppo.critic_warmup_epochs": 2, "bc_warmstart_steps": 0}
+    with caplog.at_level(logging.WARNING, logger="fold_warp.train.runner"):
+        s = train("imitator", TrainConfig(run_dir=str(base / f"frozen_kl_{stale}"), epochs=2, **{**kw, "overrides": ov}),
+                  progress=False)
+    warned = [r for r in caplog.records if "the actor is frozen" in r.getMessage()]
+    if stale:
+        assert s["frozen_actor_kl_max"] > 1e-3 and len(warned) == 1
+    else:
+        assert s["frozen_actor_kl_max"] < 1e-6 and not warned

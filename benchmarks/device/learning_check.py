@@ -116,7 +116,7 @@ def check(grid, device, steps=None) -> dict:
 
     hand, task = grid["hands"][0], grid["tasks"][0]
     base = Path(grid["run_root"]) / hand / task
-    rows, curves, epochs, replay = [], {}, {}, None
+    rows, curves, epochs, replay, health = [], {}, {}, None, {}
     for m in grid["methods"]:
         run = base / METHODS[m].name
         ev = evaluate(run, 1, device, steps=steps)
@@ -125,10 +125,13 @@ def check(grid, device, steps=None) -> dict:
         rows.append(_row("fold" if m == "fold" else "baseline" if m == "dexmachina" else m, hand, task, ev["aggregate"]))
         curves[METHODS[m].name] = _curves(run)
         epochs[METHODS[m].name] = json.loads((run / "summary.json").read_text()).get("epochs")
-    for st in ("imitator", "encoder"):
+    for st in ("imitator", "encoder", *(METHODS[m].name for m in grid["methods"])):
         s = base / st / "summary.json"
         if s.exists():
-            epochs[st] = json.loads(s.read_text()).get("epochs")
+            d = json.loads(s.read_text())
+            epochs.setdefault(st, d.get("epochs"))
+            if "step_mode" in d:  # how each PPO stage's step ran, and the critic warm-up's KL (~0 when the
+                health[st] = {k: d.get(k) for k in ("step_mode", "frozen_actor_kl_max")}  # rollout is consistent)
     curves["imitator"] = _curves(base / "imitator")
     if replay is not None:
         rows.insert(0, replay)
@@ -144,7 +147,8 @@ def check(grid, device, steps=None) -> dict:
     dev = torch.device(device) if device else torch.device("cpu")
     name = torch.cuda.get_device_name(dev) if dev.type == "cuda" else "cpu"
     return {"device_name": name, "hand": hand, "task": task, "preset": grid.get("preset"),
-            "budget": {"overrides": grid["overrides"], "epochs": epochs}, "rows": rows, "bar": bar, "curves": curves}
+            "budget": {"overrides": grid["overrides"], "epochs": epochs}, "rows": rows, "bar": bar, "curves": curves,
+            "stages": health}
 
 
 def partial(grid, device_name: str) -> dict:

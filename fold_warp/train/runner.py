@@ -298,7 +298,7 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
         bar = tqdm(it, desc=f"{st.name} {scene.hand_name} {clip.task.name}", unit="epoch", initial=epoch0,
                    total=budget)
         it = bar
-    mean_r, done_epoch = window_mean(sel), epoch0
+    mean_r, done_epoch, frozen_kl = window_mean(sel), epoch0, None
     for epoch in it:
         t0 = time.perf_counter()
         buf.k = 0
@@ -307,7 +307,10 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
         with torch.no_grad():
             last_v = policy.value(obs)
         buf.compute_gae(last_v, ppo_cfg.gamma, ppo_cfg.gae_lambda)
-        stats = algo.update(buf, gen, critic_only=epoch < ppo_cfg.critic_warmup_epochs)
+        frozen = epoch < ppo_cfg.critic_warmup_epochs
+        stats = algo.update(buf, gen, critic_only=frozen)
+        if frozen:
+            frozen_kl = check_frozen_actor_kl(stats["approx_kl"], frozen_kl, epoch, run)
         update_norm(policy, buf)
         eps = rec.finished()  # one host transfer per epoch
         if len(eps["length"]):
@@ -353,13 +356,32 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
                "selected_checkpoint": str(run / "checkpoints" / ("best.pt" if sel["best"]["epoch"] else "policy.pt")),
                "best": sel["best"], "voc_zero_epoch": sel["e_zero"], "voc_history": env.voc.history,
                "bc_warmstart_steps": bc_steps,  # the run's setting (a resume does not repeat the warm start)
-               "step_mode": env.step_mode}  # captured as a CUDA graph, or eager and why
+               "step_mode": env.step_mode,  # captured as a CUDA graph, or eager and why
+               "frozen_actor_kl_max": frozen_kl}  # the critic warm-up's KL: ~0 unless the rollout is inconsistent
     summary["processes"] = D.world_size()
     summary = C.json_safe(summary)  # strict JSON: a NaN mean (no finished episode) is null
     if D.is_main():
         C.write_json(run / "summary.json", summary)
     D.barrier()
     return summary
+
+
+FROZEN_ACTOR_KL = 1e-3
+
+
+def check_frozen_actor_kl(kl: float, worst, epoch: int, run) -> float:
+    """The critic warm-up's invariant: with the actor frozen, the update recomputes exactly the
+    log-probabilities the rollout stored, so its KL is ~0 (float noise: < 1e-6). A larger one means the
+    stored observations or actions are not those the policy acted on: the captured step once handed out
+    its static output buffers, so each stored observation was the next step's (KL 11.6 on the H100 of
+    2026-12-23, found only by reading the curves). Warns on the first such epoch; returns the largest
+    KL so far (the summary's `frozen_actor_kl_max`)."""
+    kl = float(kl)
+    if kl > FROZEN_ACTOR_KL and (worst is None or worst <= FROZEN_ACTOR_KL):
+        log.warning("%s: epoch %d: the actor is frozen (critic warm-up) but the update's KL is %.3g (> %.0e): the "
+                    "rollout's stored observations or actions are not the ones the policy acted on", run, epoch, kl,
+                    FROZEN_ACTOR_KL)
+    return kl if worst is None else max(worst, kl)
 
 
 def _bc_warmstart(env, policy, steps: int, ppo_cfg):
