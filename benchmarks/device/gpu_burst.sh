@@ -34,7 +34,8 @@ rows = [json.loads(line) for line in open("/tmp/kl/scalars.jsonl")]
 print("epoch approx_kl clip_frac lr (epochs 0-4: actor frozen)")
 for r in rows:
     print(r["epoch"], round(r["loss/approx_kl"], 5), round(r["loss/clip_frac"], 4), "%.2e" % r["loss/lr"])
-print("step_mode:", json.load(open("/tmp/kl/summary.json")).get("step_mode"))
+s = json.load(open("/tmp/kl/summary.json"))
+print("step_mode:", s.get("step_mode"), " frozen_actor_kl_max:", s.get("frozen_actor_kl_max"))
 EOF
   tail -3 "$OUT/kl_train.log"
 fi
