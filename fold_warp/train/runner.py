@@ -265,6 +265,7 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
     # the last `window` episodes that ran entirely without VOC assistance, after the VOC reached zero
     sel = {"best": {"reward": None, "epoch": None}, "e_zero": None, "returns": [], "window": preset.selection_window}
     voc_stage = env.voc.enabled_at_start
+    frozen_kl = None  # the critic warm-up's largest KL (check_frozen_actor_kl), carried across resumes
     if ck is not None:  # checked and loaded (on the CPU) by train() before anything was written
         if ck["obs_dim"] != obs_dim or ck["act_dim"] != act_dim:
             raise TrainError(f"{ck['_path']}: checkpoint of {ck['obs_dim']} observations and {ck['act_dim']} actions, "
@@ -275,6 +276,7 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
         gen.set_state(ck["gen"])
         C.set_rng_state(ck["rng"])
         epoch0, sel = ck["epoch"], ck["selection"]
+        frozen_kl = ck.get("frozen_actor_kl_max")  # absent from checkpoints written before it existed
         obs = env.observations()
     saved_epoch, event = epoch0, None
 
@@ -283,7 +285,8 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
         return C.save_training_state(run, {
             "stage": st.name, "epoch": epoch_done, "obs_dim": obs_dim, "act_dim": act_dim,
             "policy": policy.state_dict(), "optimizer": algo.opt.state_dict(), "env": env.state_dict(),
-            "gen": gen.get_state(), "rng": C.rng_state(), "selection": sel, "event": event})
+            "gen": gen.get_state(), "rng": C.rng_state(), "selection": sel, "event": event,
+            "frozen_actor_kl_max": frozen_kl})
 
     off = D.rank() * env.nworld
     budget = _budget(st, preset, clip, config)
@@ -298,7 +301,7 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
         bar = tqdm(it, desc=f"{st.name} {scene.hand_name} {clip.task.name}", unit="epoch", initial=epoch0,
                    total=budget)
         it = bar
-    mean_r, done_epoch, frozen_kl = window_mean(sel), epoch0, None
+    mean_r, done_epoch = window_mean(sel), epoch0
     for epoch in it:
         t0 = time.perf_counter()
         buf.k = 0
