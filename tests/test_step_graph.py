@@ -148,6 +148,16 @@ def test_step_graph_status_says_how_the_step_ran():
     assert g.status() == "eager: RuntimeError: no"
 
 
+def _flagged_at(fallback: bool):
+    """Where a spy's flagged op came from: the last library frame (else, with `fallback`, the op's
+    caller), or None inside a zero-copy view of a Warp array (`wp.to_torch`) or without either."""
+    stack = traceback.extract_stack()[:-2]  # without this helper and the spy's hook
+    if any("to_torch" in (f.line or "") for f in stack[-7:]):
+        return None
+    mine = [f for f in stack if "fold_warp" in f.filename]
+    return mine[-1] if mine else (stack[-1] if fallback else None)
+
+
 class _HostDataSpy(TorchDispatchMode):
     """A torch dispatch mode that records the ops by which host data enters a step: a tensor made from
     Python values (`torch.tensor`, a list), a copy to another device, a value read back (`.item()`).
@@ -164,12 +174,9 @@ class _HostDataSpy(TorchDispatchMode):
         name, kw = str(func), kwargs or {}
         bad = ("lift_fresh" in name or "_local_scalar_dense" in name or "nonzero" in name
                or ("_to_copy" in name and "device" in kw))
-        if bad:
-            stack = traceback.extract_stack()
-            if not any("to_torch" in (f.line or "") for f in stack[-8:]):
-                mine = [f for f in stack if "fold_warp" in f.filename]
-                f = mine[-1] if mine else stack[-2]
-                self.hits.append(f"{name} at {f.filename}:{f.lineno}: {f.line}")
+        f = _flagged_at(fallback=True) if bad else None
+        if f is not None:
+            self.hits.append(f"{name} at {f.filename}:{f.lineno}: {f.line}")
         return func(*args, **kw)
 
 
@@ -193,12 +200,9 @@ class _HostTensorSpy(TorchFunctionMode):
         kw = kwargs or {}
         bad = func in _READS or (func in _FACTORIES and kw.get("device") is None
                                  and not (func is torch.as_tensor and args and isinstance(args[0], torch.Tensor)))
-        if bad:
-            stack = traceback.extract_stack()
-            mine = [f for f in stack if "fold_warp" in f.filename]
-            if mine and not any("to_torch" in (f.line or "") for f in stack[-8:]):
-                f = mine[-1]
-                self.hits.append(f"{getattr(func, '__name__', func)} at {f.filename}:{f.lineno}: {f.line}")
+        f = _flagged_at(fallback=False) if bad else None
+        if f is not None:
+            self.hits.append(f"{getattr(func, '__name__', func)} at {f.filename}:{f.lineno}: {f.line}")
         return func(*args, **kw)
 
 

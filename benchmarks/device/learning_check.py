@@ -124,12 +124,11 @@ def check(grid, device, steps=None) -> dict:
             replay = _row("replay", hand, task, ev["replay"]["aggregate"])
         rows.append(_row("fold" if m == "fold" else "baseline" if m == "dexmachina" else m, hand, task, ev["aggregate"]))
         curves[METHODS[m].name] = _curves(run)
-        epochs[METHODS[m].name] = json.loads((run / "summary.json").read_text()).get("epochs")
     for st in ("imitator", "encoder", *(METHODS[m].name for m in grid["methods"])):
         s = base / st / "summary.json"
         if s.exists():
             d = json.loads(s.read_text())
-            epochs.setdefault(st, d.get("epochs"))
+            epochs[st] = d.get("epochs")
             if "step_mode" in d:  # how each PPO stage's step ran, and the critic warm-up's KL (~0 when the
                 health[st] = {k: d.get(k) for k in ("step_mode", "frozen_actor_kl_max")}  # rollout is consistent)
     curves["imitator"] = _curves(base / "imitator")
