@@ -253,7 +253,8 @@ def _world_dev(a, b):
     return (a - b).abs().reshape(a.shape[0], -1).amax(1)
 
 
-def _compare_captured_with_eager(envs, steps: int = 40, decay_at: int = 15, latent: bool = True, tol: float = 2e-4):
+def _compare_captured_with_eager(envs, steps: int = 40, decay_at: int = 15, latent: bool = True, tol: float = 2e-4,
+                                 early: int = 5):
     """Steps the three envs with the same random actions (a VOC decay at `decay_at`), world by world
     (the worlds are independent simulations). A world *parts* for a pair of runs at the first step where
     their observations or rewards differ by more than `tol`, or their done flags differ: MuJoCo-Warp's
@@ -263,7 +264,12 @@ def _compare_captured_with_eager(envs, steps: int = 40, decay_at: int = 15, late
     one). The captured run must not part from the eager one in more worlds than the second eager run
     does (2x + 2: a world near a termination threshold may flip either way). Every output a step
     returned must survive the next replay unchanged (a caller keeps it: the rollout stores it after the
-    next step). Returns (worlds where captured and eager never parted, episodes ended)."""
+    next step). Where the two eager runs part in every world (the H100 of 2026-12-23: all 64 worlds of
+    each contact-rich configuration, 4-10 of the hands-away one), that count cannot fail a wrong capture,
+    so the first `early` replays are also compared by size: the median world's observation difference
+    between captured and eager may be at most 10x the eager pair's + `tol` (atomics' order gives ~1e-5
+    there; a stale or wrong buffer gives O(0.1) in every world). Returns (worlds where captured and eager
+    never parted, episodes ended)."""
     from fold_warp.field.encoder import FieldEncoder, field_latent_fn
 
     g_env, e_env, e2_env = envs
@@ -293,10 +299,16 @@ def _compare_captured_with_eager(envs, steps: int = 40, decay_at: int = 15, late
         kept = ((og, rg, dg, ig["episode_return"]), (og.clone(), rg.clone(), dg.clone(), ig["episode_return"].clone()))
         oe, re_, de, ie = e_env.step(a)
         oe2, re2, de2, _ = e2_env.step(a)
-        parted_ge |= (_world_dev(og, oe) > tol) | ((rg - re_).abs() > tol) | (dg != de)
-        parted_ee |= (_world_dev(oe, oe2) > tol) | ((re_ - re2).abs() > tol) | (de != de2)
+        dev_ge, dev_ee = _world_dev(og, oe), _world_dev(oe, oe2)
+        parted_ge |= (dev_ge > tol) | ((rg - re_).abs() > tol) | (dg != de)
+        parted_ee |= (dev_ee > tol) | ((re_ - re2).abs() > tol) | (de != de2)
+        if 1 <= k <= early:  # step 0 is the captured env's eager warm-up; 1 its capture, then replays
+            m_ge, m_ee = float(dev_ge.median()), float(dev_ee.median())
+            assert m_ge <= 10 * m_ee + tol, (f"step {k}: the median world's captured-vs-eager difference is {m_ge:.3g}, "
+                                             f"the eager pair's {m_ee:.3g}")
         n_done += int(de.sum())
     n_ge, n_ee = int(parted_ge.sum()), int(parted_ee.sum())
+    print(f"worlds parted of {W}: captured-vs-eager {n_ge}, eager-vs-eager {n_ee}; episodes ended {n_done}")
     assert n_ge <= 2 * n_ee + 2, (f"captured and eager parted in {n_ge} of {W} worlds, the two eager runs in {n_ee}")
     if dev.type == "cuda":
         assert g_env.graph.failed is None and g_env.graph.replays >= steps - 5, g_env.step_mode
@@ -313,6 +325,30 @@ def test_the_gpu_comparison_passes_on_the_cpu_where_every_run_is_the_same(env_se
     assert together == 8 and n_done > 0, (together, n_done)
 
 
+class _OneStepLate:
+    """An env whose step hands out the previous step's outputs (what the graph's static tuple did)."""
+
+    def __init__(self, env):
+        self.env, self.prev = env, None
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def step(self, a):
+        o, r, d, i = (x.clone() if torch.is_tensor(x) else x for x in self.env.step(a))
+        i = {k: v.clone() if torch.is_tensor(v) else v for k, v in i.items()}
+        out, self.prev = self.prev or (o, r, d, i), (o, r, d, i)
+        return out
+
+
+def test_the_gpu_comparison_fails_a_capture_that_hands_out_the_previous_steps_outputs(env_setup):
+    """The comparison can fail: a 'captured' env one step late parts at once, by size and by count."""
+    g, e, e2 = _cuda_envs(env_setup, device="cpu", nworld=8, mode="residual", random_start=True, term_pos=0.01,
+                          field=False, min_episode=5)
+    with pytest.raises(AssertionError, match="median world"):
+        _compare_captured_with_eager((_OneStepLate(g), e, e2), steps=6, decay_at=4)
+
+
 @pytest.mark.gpu
 @pytest.mark.parametrize("mode", ["residual", "baseline", "imitator"])
 def test_captured_step_matches_eager_with_resets_decays_and_the_field(env_setup, mode):
@@ -320,20 +356,18 @@ def test_captured_step_matches_eager_with_resets_decays_and_the_field(env_setup,
                       min_episode=5 if mode == "imitator" else 30)  # the imitator's resets: clip ends
     together, n_done = _compare_captured_with_eager(envs, latent=mode != "imitator")
     assert n_done > 0  # the sequence had resets
-    assert together >= 1, together
 
 
 @pytest.mark.gpu
 def test_captured_step_matches_eager_without_contacts(env_setup):
-    """Hands parked away from the object (no hand contact: smooth dynamics, nothing to amplify an
-    atomic's order): the captured residual step equals the eager one to 2e-4 in all but at most two of
-    the 64 worlds (one seen flipping at a termination threshold on the H100 of 2026-12-23) at every
-    step, resets (tracking failures after the VOC's decay) and the field's latent (in the observation)
-    included."""
+    """Hands parked away from the object (no hand contact; the object still rests on its support, whose
+    contacts come from atomics too: on the H100 of 2026-12-23 the two eager runs parted in a few of the
+    64 worlds and the captured one in 10): the captured residual step parts from the eager one in no
+    more worlds than the comparison allows, resets (tracking failures after the VOC's decay) and the
+    field's latent (in the observation) included."""
     envs = _cuda_envs(env_setup, mode="residual", random_start=True, term_pos=0.01, field=True, hands_away=True,
                       min_episode=30)
     together, n_done = _compare_captured_with_eager(envs, steps=40, decay_at=5)
-    assert together >= envs[0].nworld - 2, together
     assert n_done > 0
 
 
