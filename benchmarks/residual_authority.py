@@ -19,7 +19,8 @@ def main(argv=None):
     ap.add_argument("--hand", default="allegro")
     ap.add_argument("--task", default="box-30-230-s01-use_01")
     ap.add_argument("--levels", default="0.7,0.49,0")
-    ap.add_argument("--offsets", default="0,0.1")
+    ap.add_argument("--offsets", default="0,0.1", help="finger offsets (action units)")
+    ap.add_argument("--wrist-in", default="0", help="wrist offsets towards the object (action units; 0.1 = 1 cm)")
     ap.add_argument("--nworld", type=int, default=16)
     ap.add_argument("--steps", type=int, default=80)
     ap.add_argument("--task-termination", type=float, default=0.6, help="DexMachina's rule (the paper preset's)")
@@ -35,13 +36,13 @@ def main(argv=None):
     scene, clip, ref = field_setup(a.hand, a.task, 256)
     rows = residual_authority_rows(scene, clip, ref, [float(x) for x in a.levels.split(",")],
                                    [float(x) for x in a.offsets.split(",")], a.nworld, a.steps, a.task_termination,
-                                   device)
+                                   device, wrist_offsets=[float(x) for x in a.wrist_in.split(",")])
     out = {"device": _device_name(device), "hand": a.hand, "task": a.task, "task_termination": a.task_termination,
            "rows": rows}
     with open(a.out, "w") as f:
         json.dump(out, f, indent=1)
     for r in rows:
-        print(f"level {r['level']:.2f}  finger offset {r['finger_offset']:+.2f}: survived {r['steps_mean']:.1f} "
+        print(f"level {r['level']:.2f}  finger {r['finger_offset']:+.2f}  wrist in {r['wrist_in_offset']:+.2f}: survived {r['steps_mean']:.1f} "
               f"(median {r['steps_median']:.0f}) of {r['horizon']} steps, task {r['task_per_step']:.3f}/step")
     return 0
 

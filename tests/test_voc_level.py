@@ -157,3 +157,18 @@ def test_residual_authority_rows_survive_with_assistance_and_fail_without():
     assert full["steps_mean"] >= 36.0 and full["task_per_step"] > 0.6
     assert none["steps_mean"] < 0.75 * full["steps_mean"] and 1 <= none["steps_median"] <= 40
     assert all(0.0 <= r["task_per_step"] <= 1.0 and 1 <= r["steps_mean"] <= 40 for r in rows)
+
+
+def test_residual_authority_a_squeeze_within_the_residuals_reach_carries_the_ketchup_bottle():
+    """On inspire + the synthetic ketchup-30-130 at zero assistance, the residual's full output on the
+    fingers (+0.1) and on the wrists towards the object (+0.1 = 1 cm) carries the bottle far longer
+    than the reference actions alone (CPU, 16 worlds x 80 steps: 21.4 -> 61.9 steps); on allegro + the
+    box it did not (17.9 -> 20.9, benchmarks/results/cpu_2026-12-23/)."""
+    from fold_warp.env.check import residual_authority_rows
+    from fold_warp.profiling import field_setup
+
+    scene, clip, ref = field_setup("inspire", "ketchup-30-130-s01-use_01", 16)
+    rows = residual_authority_rows(scene, clip, ref, levels=(0.0,), offsets=(0.0, 0.1), nworld=8, steps=60,
+                                   device="cpu", wrist_offsets=(0.0, 0.1))
+    assert [(r["finger_offset"], r["wrist_in_offset"]) for r in rows] == [(0.0, 0.0), (0.0, 0.1), (0.1, 0.0), (0.1, 0.1)]
+    assert rows[3]["steps_mean"] >= 1.8 * rows[0]["steps_mean"], rows

@@ -131,14 +131,17 @@ def voc_level_rows(scene, clip, ref, controller="stable_pd", levels=(1.0, 0.3, 0
 
 
 def residual_authority_rows(scene, clip, ref, levels=(0.7, 0.49, 0.0), offsets=(0.0, 0.1), nworld=16, steps=80,
-                            task_termination=0.6, device=None, seed=0, nconmax=128) -> list:
+                            task_termination=0.6, device=None, seed=0, nconmax=128, wrist_offsets=(0.0,)) -> list:
     """Can a residual of the paper's scale carry the object at a given assistance level? For each VOC
     level (every world's gains fixed at level x the config's, zero force range at 0) and each constant
     finger offset (added to every finger dimension of the reference actions: +0.1 is what a residual of
     scale 0.1 reaches at its output's +1), rollouts from random start frames under the training's
     terminations (DexMachina's task-reward rule at `task_termination`, the position and rotation
-    thresholds) for up to `steps` control steps, no resets. Returns one row per (level, offset): the
-    steps each world survived (mean, median) and the mean task reward per step."""
+    thresholds) for up to `steps` control steps, no resets. Each of `wrist_offsets` adds that much
+    (action units: 0.1 is the residual's full output on a wrist position dimension, 1 cm at the default
+    wrist scale) to each wrist's position action, horizontally towards the object's centre (a squeeze of
+    the two palms). Returns one row per (level, finger offset, wrist offset): the steps each world
+    survived (mean, median) and the mean task reward per step."""
     import torch
 
     from fold_warp.env import EnvConfig, FoldEnv
@@ -146,30 +149,34 @@ def residual_authority_rows(scene, clip, ref, levels=(0.7, 0.49, 0.0), offsets=(
 
     cfg = VOCConfig()
     rows = []
-    for level in levels:
-        for d in offsets:
-            env = FoldEnv(scene, clip, ref, nworld, device,
-                          EnvConfig(mode="residual", field=False, random_start=True, auto_reset=False,
-                                    task_termination=task_termination, seed=seed, nconmax=nconmax),
-                          VOCCurriculum(clip.demo.T, cfg))
-            alive = torch.ones(nworld, dtype=torch.bool, device=env.tdev)
-            end = torch.full((nworld,), float(steps), device=env.tdev)
-            task = torch.zeros(nworld, device=env.tdev)
-            for k in range(steps):
-                _hold_level(env, cfg, level)
-                a = env.reference_action()
-                o = 0
-                for s in range(2):
-                    a[:, o + 6:o + env.n_act[s]] += d
-                    o += env.n_act[s]
-                _, _, done, info = env.step(a.clamp(-1.0, 1.0))
-                task += torch.where(alive, info["terms"]["task"], 0.0)
-                end = torch.where(alive & done, float(k + 1), end)
-                alive &= ~done
-                if not bool(alive.any()):
-                    break
-            rows.append({"level": float(level), "finger_offset": float(d), "steps_mean": round(float(end.mean()), 2),
-                         "steps_median": float(end.median()), "task_per_step": round(float((task / end).mean()), 4),
-                         "nworld": int(nworld), "horizon": int(steps)})
+    for level, d, dw in ((lv, d, dw) for lv in levels for d in offsets for dw in wrist_offsets):
+        env = FoldEnv(scene, clip, ref, nworld, device,
+                      EnvConfig(mode="residual", field=False, random_start=True, auto_reset=False,
+                                task_termination=task_termination, seed=seed, nconmax=nconmax),
+                      VOCCurriculum(clip.demo.T, cfg))
+        alive = torch.ones(nworld, dtype=torch.bool, device=env.tdev)
+        end = torch.full((nworld,), float(steps), device=env.tdev)
+        task = torch.zeros(nworld, device=env.tdev)
+        for k in range(steps):
+            _hold_level(env, cfg, level)
+            a = env.reference_action()
+            inward = env.object_state().pos[:, None] - env.hand_state().wpos  # (W, 2, 3)
+            inward[..., 2] = 0.0
+            inward = inward / inward.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+            o = 0
+            for s in range(2):
+                a[:, o:o + 3] += dw * inward[:, s]
+                a[:, o + 6:o + env.n_act[s]] += d
+                o += env.n_act[s]
+            _, _, done, info = env.step(a.clamp(-1.0, 1.0))
+            task += torch.where(alive, info["terms"]["task"], 0.0)
+            end = torch.where(alive & done, float(k + 1), end)
+            alive &= ~done
+            if not bool(alive.any()):
+                break
+        rows.append({"level": float(level), "finger_offset": float(d), "wrist_in_offset": float(dw),
+                     "steps_mean": round(float(end.mean()), 2), "steps_median": float(end.median()),
+                     "task_per_step": round(float((task / end).mean()), 4),
+                     "nworld": int(nworld), "horizon": int(steps)})
     return rows
 
