@@ -113,14 +113,14 @@ def test_state_dict_round_trip_keeps_the_draws(make_env):
 
 
 def test_replay_outputs_are_copies_of_every_tensor_the_step_returns(make_env):
-    """What a replay returns (`_clone` of the step's outputs) shares no storage with the graph's static
+    """What a replay returns (`clone_outputs` of the step's outputs) shares no storage with the graph's static
     buffers: the (obs, reward, done, info) tuple itself was handed out, and the rollout stored each
     observation after the next replay had overwritten it."""
-    from fold_warp.env.step_graph import _clone
+    from fold_warp.env.step_graph import clone_outputs
 
     env = make_env(nworld=4, mode="residual", field=False)
     out = env._step(torch.zeros(4, env.action_dim))
-    copy = _clone(out)
+    copy = clone_outputs(out)
 
     def leaves(x):
         if isinstance(x, torch.Tensor):

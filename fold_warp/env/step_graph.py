@@ -25,7 +25,7 @@ import logging
 log = logging.getLogger(__name__)
 
 
-def _clone(x):
+def clone_outputs(x):
     """A copy of every tensor in `x` (a tensor, or tuples, lists and dicts of them): what a replay
     hands out must not be the graph's static buffers, which the next replay overwrites. (The step's
     (obs, reward, done, info) tuple was returned as it was: the rollout stored each step's observation
@@ -36,9 +36,9 @@ def _clone(x):
     if isinstance(x, torch.Tensor):
         return x.clone()
     if isinstance(x, dict):
-        return {k: _clone(v) for k, v in x.items()}
+        return {k: clone_outputs(v) for k, v in x.items()}
     if isinstance(x, (tuple, list)):
-        return type(x)(_clone(v) for v in x)
+        return type(x)(clone_outputs(v) for v in x)
     return x
 
 
@@ -77,7 +77,7 @@ class StepGraph:
             self._in.copy_(a)
             self.graph.replay()
             self.replays += 1
-            return _clone(self._out)
+            return clone_outputs(self._out)
         if not self.warm or key != self.key:  # warm-up: a real, eager step
             self.graph, self.key, self.warm = None, key, True
             return e._step(a)
@@ -91,7 +91,7 @@ class StepGraph:
             return e._step(a)
         self.graph.replay()
         self.replays += 1
-        return _clone(self._out)
+        return clone_outputs(self._out)
 
     def _capture(self, a) -> None:
         import torch

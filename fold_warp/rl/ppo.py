@@ -41,6 +41,7 @@ class PPOConfig:
     reward_scale: float = 1.0  # rewards are multiplied by this before PPO sees them
     bootstrap_timeouts: bool = True  # time-outs (clip end) add gamma * V(final obs): truncated, not terminal
     critic_warmup_epochs: int = 0  # epochs at the start that train the critic only (actor frozen)
+    policy_graph: bool = False  # CUDA: the rollout's policy step as one CUDA graph (rl.policy_graph)
 
     def to_dict(self):
         return asdict(self)

@@ -48,7 +48,7 @@ OVERRIDE_FLAG = "--override-config"
 # run has done so far valid and only decides how long it goes on (or how often it checkpoints).
 # Every other setting changes the experiment, or the checkpoint no longer fits it, and a difference
 # is refused even with the flag: start a new run for it.
-RESUME_SAFE_KEYS = ("--epochs", "epochs.*", "after_zero_epochs", "checkpoint_every")
+RESUME_SAFE_KEYS = ("--epochs", "epochs.*", "after_zero_epochs", "checkpoint_every", "ppo.policy_graph")
 # The flag also accepts a preset key the saved config does not have at all: a setting the code added
 # after the run began (the run ran with the code's built-in value then); it is named in the note and
 # recorded in config.yaml. A key the run had, changed, is refused as above.

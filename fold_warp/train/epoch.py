@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from fold_warp.rl.policy_graph import PolicyStepGraph
 from fold_warp.rl.preset import Preset
 from fold_warp.rl.stages import Stage
 
@@ -98,19 +99,18 @@ class ZeroAssistanceProbe:
         return {f"eval/{k}": float(m[k]) for k in ("sr", "pos_cm", "rot_deg", "joint_deg")}
 
 
-def collect(env, policy, buf, rec, gen, obs, ppo_cfg, off: int):
+def collect(env, policy, buf, rec, gen, obs, ppo_cfg, off: int, step=None):
     """One epoch's rollout of `ppo_cfg.horizon` steps into `buf` (exploration noise drawn for the global
-    batch, this rank's slice used); returns the last observations. The observation normaliser is not
-    touched here: it is updated once per epoch, after the PPO update (``update_norm``), so the rollout's
+    batch, this rank's slice used); returns the last observations. `step`: the policy step
+    (``rl.policy_graph.PolicyStepGraph``; default eager). The observation normaliser is not touched
+    here: it is updated once per epoch, after the PPO update (``update_norm``), so the rollout's
     log-probabilities and the update's see the same statistics."""
+    step = step or PolicyStepGraph(policy)
     for _ in range(ppo_cfg.horizon):
         with torch.no_grad():
-            base = policy.base_action(obs)  # the frozen imitator's part, stored for the update
-            d = policy.dist(obs, base)
             noise = torch.randn((ppo_cfg.num_envs, env.action_dim), generator=gen, device=env.tdev)
-            a = d.mean + d.stddev * noise[off:off + env.nworld]
-            logp = d.log_prob(a).sum(-1)
-            v = policy.value(obs)
+            # base: the frozen imitator's part, stored for the update
+            a, logp, v, base = step(obs, noise[off:off + env.nworld])
         nobs, r, done, info = env.step(a)
         r_ppo = r * ppo_cfg.reward_scale
         if ppo_cfg.bootstrap_timeouts:  # a time-out is a truncation: bootstrap from the final state

@@ -30,6 +30,7 @@ from fold_warp.rl import distributed as D
 from fold_warp.rl import run_folder as RF
 from fold_warp.rl.logger import Logger
 from fold_warp.rl.modules import ActorCritic
+from fold_warp.rl.policy_graph import PolicyStepGraph
 from fold_warp.rl.ppo import PPO
 from fold_warp.rl.preset import Preset
 from fold_warp.rl.setup import TrainConfig, setup_run
@@ -292,6 +293,7 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
     budget = _budget(st, preset, clip, config)
     log = Logger(run, purge_step=epoch0 if ck is not None else None)
     buf = Rollout(ppo_cfg.horizon, env.nworld, obs_dim, act_dim, dev)
+    rollout_policy = PolicyStepGraph(policy, ppo_cfg.policy_graph)
     probe = ZeroAssistanceProbe(st, env, preset, preset.eval_every) if preset.eval_every > 0 and D.is_main() else None
     it = range(epoch0, budget)
     bar = None
@@ -306,7 +308,7 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
         t0 = time.perf_counter()
         buf.k = 0
         rec = EpochRecord()
-        obs = collect(env, policy, buf, rec, gen, obs, ppo_cfg, off)
+        obs = collect(env, policy, buf, rec, gen, obs, ppo_cfg, off, rollout_policy)
         with torch.no_grad():
             last_v = policy.value(obs)
         buf.compute_gae(last_v, ppo_cfg.gamma, ppo_cfg.gae_lambda)
@@ -360,6 +362,7 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
                "best": sel["best"], "voc_zero_epoch": sel["e_zero"], "voc_history": env.voc.history,
                "bc_warmstart_steps": bc_steps,  # the run's setting (a resume does not repeat the warm start)
                "step_mode": env.step_mode,  # captured as a CUDA graph, or eager and why
+               "policy_step_mode": rollout_policy.status(),  # the rollout's policy step (ppo.policy_graph)
                "frozen_actor_kl_max": frozen_kl}  # the critic warm-up's KL: ~0 unless the rollout is inconsistent
     summary["processes"] = D.world_size()
     summary = C.json_safe(summary)  # strict JSON: a NaN mean (no finished episode) is null

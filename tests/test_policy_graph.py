@@ -1,0 +1,118 @@
+"""The rollout's policy step (``fold_warp.rl.policy_graph``): the same numbers as the rollout's old
+inline code, a storage key that changes exactly when a captured graph would read the wrong tensors,
+and (GPU) the captured step against the eager one across a PPO update and a normaliser update."""
+
+import pytest
+import torch
+
+from fold_warp.rl.modules import ActorCritic
+from fold_warp.rl.policies import ResidualPolicy
+from fold_warp.rl.policy_graph import PolicyStepGraph, policy_step, storage_key
+from fold_warp.rl.ppo import PPO, PPOConfig
+from fold_warp.rl.storage import Rollout
+
+
+def _residual(device="cpu", native=20, act=6):
+    torch.manual_seed(3)
+    imit = ActorCritic(native, act, (32, 32))
+    imit.norm.update(torch.randn(200, native))
+    res = ResidualPolicy(imit, native + 128, act, hidden=(32, 32), init_log_std=0.5)
+    res.update_norm(torch.randn(200, native + 128))
+    with torch.no_grad():  # a residual that has moved off its zero initialisation
+        res.actor[-1].weight.normal_(0.0, 0.1)
+    return res.to(device)
+
+
+def _inline_step(policy, obs, noise):
+    """The rollout's policy step as `train.epoch.collect` wrote it before `policy_step`."""
+    base = policy.base_action(obs)
+    d = policy.dist(obs, base)
+    a = d.mean + d.stddev * noise
+    return a, d.log_prob(a).sum(-1), policy.value(obs), base
+
+
+@pytest.mark.parametrize("kind", ["residual", "actor_critic"])
+def test_policy_step_equals_the_rollouts_inline_step(kind):
+    pol = _residual() if kind == "residual" else ActorCritic(20, 6, (32, 32), -0.5)
+    obs, noise = torch.randn(64, 148 if kind == "residual" else 20), torch.randn(64, 6)
+    with torch.no_grad():
+        got, ref = PolicyStepGraph(pol, enabled=True)(obs, noise), _inline_step(pol, obs, noise)  # CPU: eager
+    for g, r in zip(got, ref):
+        assert (g is None and r is None) or torch.equal(g, r)
+    assert (got[3] is None) == (kind != "residual")
+
+
+def test_storage_key_changes_when_the_normaliser_rebinds_not_when_the_optimiser_steps():
+    """A captured graph reads tensors at fixed addresses: the optimiser updates parameters in place (the
+    key, and so the graph, stays), the normaliser's update binds new statistics tensors (the key
+    changes, so the graph is captured again); load_state_dict copies in place; the inputs' shapes count."""
+    pol = _residual()
+    obs, noise = torch.randn(32, 148), torch.randn(32, 6)
+    key = storage_key(pol, obs, noise)
+    cfg = PPOConfig(num_envs=32, horizon=4, mini_epochs=1, minibatch=64, hidden=(32, 32))
+    algo = PPO(pol, cfg)
+    buf = Rollout(4, 32, 148, 6, "cpu")
+    for _ in range(4):
+        with torch.no_grad():
+            a, logp, v, base = policy_step(pol, obs, noise)
+        buf.add(obs, a, logp, v, torch.randn(32), torch.zeros(32), base)
+    buf.compute_gae(torch.zeros(32), 0.99, 0.95)
+    w0 = pol.actor[0].weight.clone()
+    algo.update(buf)
+    assert not torch.equal(pol.actor[0].weight, w0)  # the update moved the actor ...
+    assert storage_key(pol, obs, noise) == key  # ... in place
+    pol.load_state_dict(pol.state_dict())
+    assert storage_key(pol, obs, noise) == key
+    pol.update_norm(torch.randn(50, 148))
+    assert storage_key(pol, obs, noise) != key
+    key = storage_key(pol, obs, noise)
+    assert storage_key(pol, obs[:16], noise[:16]) != key
+
+
+def test_the_policy_graph_is_off_by_default_and_eager_on_the_cpu():
+    pol = _residual()
+    assert PPOConfig().policy_graph is False
+    step = PolicyStepGraph(pol, enabled=True)
+    step(torch.randn(8, 148), torch.randn(8, 6))
+    assert step.graph is None and step.replays == 0 and step.status() == "not captured yet"
+    assert PolicyStepGraph(pol).status() == "eager"
+
+
+def test_a_resume_may_turn_the_policy_graph_on():
+    from fold_warp.rl.run_folder import is_safe_key
+
+    assert is_safe_key("ppo.policy_graph") and not is_safe_key("ppo.lr")
+
+
+@pytest.mark.gpu
+def test_captured_policy_step_matches_eager_across_updates():
+    """On a GPU: the captured policy step equals the eager one (1e-5) at every call of three 'epochs',
+    with a PPO update (in place: the same graph) and a normaliser update (rebound: captured again)
+    between them; every output survives the next replay."""
+    if not torch.cuda.is_available():
+        pytest.skip("no CUDA device")
+    pol = _residual("cuda")
+    step = PolicyStepGraph(pol, enabled=True)
+    cfg = PPOConfig(num_envs=256, horizon=4, mini_epochs=1, minibatch=512, hidden=(32, 32))
+    algo = PPO(pol, cfg)
+    gen = torch.Generator(device="cuda").manual_seed(0)
+    for epoch in range(3):
+        buf = Rollout(4, 256, 148, 6, "cuda")
+        kept = None
+        for _ in range(4):
+            obs = torch.randn(256, 148, device="cuda", generator=gen)
+            noise = torch.randn(256, 6, device="cuda", generator=gen)
+            got = step(obs, noise)
+            if kept is not None:
+                assert all(torch.equal(x, y) for x, y in zip(kept[0], kept[1]))
+            kept = (got, tuple(x.clone() for x in got))
+            with torch.no_grad():
+                ref = policy_step(pol, obs, noise)
+            for g, r in zip(got, ref):
+                torch.testing.assert_close(g, r, rtol=1e-5, atol=1e-5)
+            buf.add(obs, *got[:3], torch.randn(256, device="cuda", generator=gen), torch.zeros(256, device="cuda"),
+                    got[3])
+        buf.compute_gae(torch.zeros(256, device="cuda"), 0.99, 0.95)
+        algo.update(buf, gen)
+        pol.update_norm(buf.obs.reshape(-1, 148))
+    assert step.failed is None and step.captures == 3 and step.replays == 12, step.status()
