@@ -16,6 +16,11 @@
 # in 70 epochs at kp 39.2 while the baseline (sigma 0.37) went from 35 to 156. Noise costs task reward
 # (benchmarks/results/cpu_2026-12-23/residual_noise_cost.json, kp 20, actor frozen): 0.954 per step at
 # sigma 0.1, 0.884 at 0.165, 0.754 at 0.27 (close to the 0.6 termination), so not more.
+# The H100 run of this grid (benchmarks/results/h100_2026-12-23/learning_check_valid_shortfall.json, the
+# captured step, 483 s) fell short: SR replay 0.543, FoLD 0.543, baseline 0.545; the gate held kp at 51.2
+# from epoch ~30 to the forced zero, and at zero every policy's episodes last 15-17 steps. The cell is
+# beyond the residual's reach: its full output as a constant squeeze keeps the box 20.9 steps against
+# 17.9 (benchmarks/residual_authority.py --wrist-in; the reference grasp presses the box with < 1 N).
 #   python benchmarks/device/learning_check.py --root DEMOS --device cuda --split --out $OUT/learning_check.json
 hands: [allegro]
 tasks: [box-30-230-s01-use_01]

@@ -1,5 +1,11 @@
 # The learning check's second hand and task (issue 29): inspire + ketchup-30-130-s01-use_01 at the same
-# budget and schedule as configs/sweeps/learning_check.yaml (see there).
+# budget and schedule as configs/sweeps/learning_check.yaml (see there). This is the cell where FoLD can
+# show learning: at zero assistance the residual's full reach (+0.1 fingers, wrists 1 cm inwards) keeps
+# the bottle 61.9 steps against 21.4 (benchmarks/results/cpu_2026-12-23/residual_authority_*_squeeze.json),
+# where allegro's box gains nothing. At a cut budget on an H100 (OVERRIDES="epochs.imitator=80
+# epochs.encoder=30 epochs.residual=80 epochs.baseline=80 voc.wait_epochs=5 forced_zero_epoch=30
+# after_zero_epochs=50", benchmarks/results/h100_2026-12-23/learning_check_inspire_short.json, 296 s):
+# FoLD SR 0.364, replay 0.157, baseline 0.313; lid error not below replay's (55.30 / 55.22 deg).
 #   GRID=configs/sweeps/learning_check_inspire.yaml LC=/tmp/lc2 MODE=start bash benchmarks/device/gpu_check.sh
 hands: [inspire]
 tasks: [ketchup-30-130-s01-use_01]
