@@ -92,6 +92,8 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
     bar = res["bar"]
     assert bar["fold_sr_gain"] == res["rows"][1]["sr"] - res["rows"][0]["sr"]
     assert bar["passed"] == (bar["fold_passed"] and bar["baseline_above_replay"])
+    sr_i = [x for x in res["curves"]["imitator"]["eval/sr"] if x is not None]  # the imitator's probes, summarised
+    assert bar["imitator_probe_sr"] == {"min": min(sr_i), "max": max(sr_i), "last": sr_i[-1], "n": len(sr_i)}
     # a check cut off: --partial rebuilds the curves from the run folders alone, without evaluating
     part = tmp_path / "partial.json"
     assert mod.main(["--root", str(synth_root), "--run-root", str(tmp_path / "runs"), "--partial", "cpu",

@@ -143,6 +143,10 @@ def check(grid, device, steps=None) -> dict:
     if "replay" in by and "baseline" in by:
         bar["baseline_above_replay"] = bool(by["baseline"]["sr"] > by["replay"]["sr"])
     bar["passed"] = bool(bar.get("fold_passed") and bar.get("baseline_above_replay"))
+    probes = [x for x in curves["imitator"].get("eval/sr", []) if x is not None]
+    if probes:  # not a criterion: how far the replay row's imitator moved between its probes (the H100's
+        # inspire + ketchup check: 0.15-1.0 over 80 epochs, 0.157 for the final policy the replay row uses)
+        bar["imitator_probe_sr"] = {"min": min(probes), "max": max(probes), "last": probes[-1], "n": len(probes)}
     dev = torch.device(device) if device else torch.device("cpu")
     name = torch.cuda.get_device_name(dev) if dev.type == "cuda" else "cpu"
     return {"device_name": name, "hand": hand, "task": task, "preset": grid.get("preset"),
