@@ -335,9 +335,10 @@ class _OneStepLate:
         return getattr(self.env, name)
 
     def step(self, a):
-        o, r, d, i = (x.clone() if torch.is_tensor(x) else x for x in self.env.step(a))
-        i = {k: v.clone() if torch.is_tensor(v) else v for k, v in i.items()}
-        out, self.prev = self.prev or (o, r, d, i), (o, r, d, i)
+        from fold_warp.env.step_graph import clone_outputs
+
+        now = clone_outputs(self.env.step(a))
+        out, self.prev = self.prev or now, now
         return out
 
 

@@ -3,6 +3,7 @@ and the per-term rewards, without training anything."""
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -149,7 +150,7 @@ def residual_authority_rows(scene, clip, ref, levels=(0.7, 0.49, 0.0), offsets=(
 
     cfg = VOCConfig()
     rows = []
-    for level, d, dw in ((lv, d, dw) for lv in levels for d in offsets for dw in wrist_offsets):
+    for level, d, dw in itertools.product(levels, offsets, wrist_offsets):
         env = FoldEnv(scene, clip, ref, nworld, device,
                       EnvConfig(mode="residual", field=False, random_start=True, auto_reset=False,
                                 task_termination=task_termination, seed=seed, nconmax=nconmax),
@@ -160,12 +161,14 @@ def residual_authority_rows(scene, clip, ref, levels=(0.7, 0.49, 0.0), offsets=(
         for k in range(steps):
             _hold_level(env, cfg, level)
             a = env.reference_action()
-            inward = env.object_state().pos[:, None] - env.hand_state().wpos  # (W, 2, 3)
-            inward[..., 2] = 0.0
-            inward = inward / inward.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+            if dw:  # both wrists towards the object, horizontally (each hand's first 3 action columns)
+                inward = env.object_state().pos[:, None] - env.hand_state().wpos  # (W, 2, 3)
+                inward[..., 2] = 0.0
+                inward = inward / inward.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+                for s, o in enumerate((0, env.n_act[0])):
+                    a[:, o:o + 3] += dw * inward[:, s]
             o = 0
             for s in range(2):
-                a[:, o:o + 3] += dw * inward[:, s]
                 a[:, o + 6:o + env.n_act[s]] += d
                 o += env.n_act[s]
             _, _, done, info = env.step(a.clamp(-1.0, 1.0))
