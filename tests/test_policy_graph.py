@@ -42,6 +42,20 @@ def test_policy_step_equals_the_rollouts_inline_step(kind):
     assert (got[3] is None) == (kind != "residual")
 
 
+def test_the_policy_step_never_validates_its_distribution():
+    """torch's Normal checks its mean for NaN by reading it back to the host: a synchronisation in every
+    eager rollout step, and inside a CUDA graph capture an invalidated capture (the first H200 run of
+    ``ppo.policy_graph`` stayed eager for it). The policy step skips the check; `dist` keeps it."""
+    pol = _residual()
+    obs = torch.randn(8, 148)
+    obs[2, 0] = float("nan")
+    with torch.no_grad():
+        a, logp, v, base = policy_step(pol, obs, torch.randn(8, 6))
+        assert torch.isnan(a[2]).all() and torch.isfinite(a[[0, 1, 3]]).all()
+        with pytest.raises(ValueError, match="loc"):
+            pol.dist(obs)
+
+
 def test_storage_key_changes_when_the_normaliser_rebinds_not_when_the_optimiser_steps():
     """A captured graph reads tensors at fixed addresses: the optimiser updates parameters in place (the
     key, and so the graph, stays), the normaliser's update binds new statistics tensors (the key
@@ -93,6 +107,13 @@ def test_captured_policy_step_matches_eager_across_updates():
         pytest.skip("no CUDA device")
     pol = _residual("cuda")
     step = PolicyStepGraph(pol, enabled=True)
+    obs = torch.randn(256, 148, device="cuda")
+    torch.cuda.synchronize()
+    torch.cuda.set_sync_debug_mode("error")  # the eager step must not read back to the host either
+    try:
+        policy_step(pol, obs, torch.randn_like(obs[:, :6]))
+    finally:
+        torch.cuda.set_sync_debug_mode(0)
     cfg = PPOConfig(num_envs=256, horizon=4, mini_epochs=1, minibatch=512, hidden=(32, 32))
     algo = PPO(pol, cfg)
     gen = torch.Generator(device="cuda").manual_seed(0)

@@ -77,8 +77,11 @@ class ActorCritic(nn.Module):
     def action_std(self):
         return self.log_std.exp()
 
-    def dist(self, obs, base=None):
-        return torch.distributions.Normal(self.mean_action(obs, base), self.action_std())
+    def dist(self, obs, base=None, validate: bool | None = None):
+        """The action distribution. `validate=False` skips torch's argument check (a NaN test of the mean
+        read back to the host: one synchronisation per call, which a CUDA graph capture cannot hold);
+        None keeps torch's default (on)."""
+        return torch.distributions.Normal(self.mean_action(obs, base), self.action_std(), validate_args=validate)
 
     def value_normalised(self, obs):
         return self.critic(self.norm(self._inputs(obs))).squeeze(-1)

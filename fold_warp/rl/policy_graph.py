@@ -34,9 +34,12 @@ log = logging.getLogger(__name__)
 def policy_step(policy, obs, noise):
     """(action, log-prob, value, base) for observations `obs` (W, D) and standard-normal `noise` (W, A):
     the frozen part of the mean (``policy.base_action``; None where there is none), the action
-    mean + std x noise, its log-probability summed over dimensions and the critic's value."""
+    mean + std x noise, its log-probability summed over dimensions and the critic's value. The
+    distribution is not validated: its NaN check reads the mean back to the host, a synchronisation
+    in every eager step and an invalidated capture (the first H200 run of the captured step). A NaN
+    observation gives NaN actions, which the environment's terminations catch (a NaN state)."""
     base = policy.base_action(obs)
-    d = policy.dist(obs, base)
+    d = policy.dist(obs, base, validate=False)
     a = d.mean + d.stddev * noise
     return a, d.log_prob(a).sum(-1), policy.value(obs), base
 
@@ -93,7 +96,8 @@ class PolicyStepGraph:
             with torch.cuda.graph(g):
                 out = policy_step(self.policy, self._obs, self._noise)
         except Exception as e:  # noqa: BLE001 - any capture error: stay eager, say why once
-            self.failed = f"{type(e).__name__}: {e}"
+            first = e.__context__ or e  # an error inside the capture surfaces as the invalidated capture's
+            self.failed = f"{type(first).__name__}: {first}"
             log.warning("the rollout's policy step runs eagerly: its CUDA graph capture failed (%s)", self.failed)
             return False
         self.graph, self._out, self.key = g, out, key
