@@ -77,7 +77,7 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
                      "--eval-steps", "20", "--out", str(out)] + sum([["--override", o] for o in tiny], [])) == 0
     res = json.loads(out.read_text())
     assert res["device_name"] == "cpu" and res["hand"] == "allegro" and res["task"] == "box-30-230-s01-use_01"
-    assert [r["method"] for r in res["rows"]] == ["replay", "fold", "baseline"]
+    assert [r["method"] for r in res["rows"]] == ["replay", "fold", "baseline", "static object"]
     for r in res["rows"]:
         assert 0.0 <= r["sr"] <= 1.0 and r["pos_cm"] >= 0 and r["joint_deg"] >= 0
     assert res["budget"]["epochs"] == {"residual": 3, "baseline": 3, "imitator": 2, "encoder": 2}
@@ -92,6 +92,8 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
     bar = res["bar"]
     assert bar["fold_sr_gain"] == res["rows"][1]["sr"] - res["rows"][0]["sr"]
     assert bar["passed"] == (bar["fold_passed"] and bar["baseline_above_replay"])
+    # the static-object floor over the evaluated 20 steps: the box stands still for its first 220 frames
+    assert bar["static_sr"] == res["rows"][3]["sr"] == 1.0 and res["rows"][3]["pos_cm"] < 15
     sr_i = [x for x in res["curves"]["imitator"]["eval/sr"] if x is not None]  # the imitator's probes, summarised
     assert bar["imitator_probe_sr"] == {"min": min(sr_i), "max": max(sr_i), "last": sr_i[-1], "n": len(sr_i)}
     # a check cut off: --partial rebuilds the curves from the run folders alone, without evaluating

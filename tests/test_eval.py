@@ -74,6 +74,31 @@ def test_add_auc():
     assert off["bottom"] == pytest.approx(4 / 9)  # below 0.06 .. 0.09 of the 9 thresholds 0.01 .. 0.09
 
 
+def test_static_object_scores_an_object_that_never_moves():
+    """The floor of every evaluation (eval.json's `static_object`, the learning check's row): the object
+    held at frame 0 while the reference moves 1.1 cm a frame along x, turning 1 deg a frame, lid 0.5 deg."""
+    from types import SimpleNamespace
+
+    from fold_warp.eval.evaluate import static_object
+
+    T, n = 61, 60
+    t = np.arange(T)
+    clip = SimpleNamespace(object_pos=np.stack([0.011 * t, 0 * t, 0 * t + 0.8], 1),
+                           object_quat=np.stack([axis_angle_quat([0, 0, 1], np.radians(float(k))) for k in t]),
+                           articulation=np.radians(0.5 * t))
+    pts = {"bottom": np.zeros((1, 3))}  # a point at the origin: its ADD is the position offset alone
+    m = static_object(clip, pts, n)
+    assert m["length"] == 13 and m["sr"] == pytest.approx(13 / 60)  # frame 14 is 15.4 cm off
+    assert m["pos_cm"] == pytest.approx(1.1 * np.mean(np.arange(1, 61)))
+    assert m["rot_deg"] == pytest.approx(np.mean(np.arange(1, 61)), abs=1e-6)
+    assert m["joint_deg"] == pytest.approx(0.5 * np.mean(np.arange(1, 61)))
+    # ADD at frame k is 1.1 k cm: below the threshold of j cm in frames 1 .. j - 1
+    assert m["add_auc"] == pytest.approx(np.mean([(j - 1) / 60 for j in range(1, 10)]))
+    still = SimpleNamespace(object_pos=np.zeros((T, 3)), object_quat=np.tile([1.0, 0, 0, 0], (T, 1)),
+                            articulation=np.zeros(T))
+    assert static_object(still, pts, n)["sr"] == 1.0 and static_object(still, pts, n)["add_auc"] == 1.0
+
+
 def test_usd_export_reopens_with_prims_time_range_and_transforms(allegro_box, tmp_path):
     pytest.importorskip("pxr")
     import mujoco

@@ -10,7 +10,10 @@ the dynamic object), and writes ``learning_check.json``:
   joint_deg (and add_auc, contact_mean),
 - ``curves``: per stage, per epoch, the task reward, the VOC's upper kp, the actor's learning rate, the
   KL and the zero-assistance probe (eval/sr ... every ``eval_every`` epochs),
-- ``bar``: FoLD SR >= replay + 0.10 with the lid error below replay's, the baseline's SR above replay's.
+- ``bar``: FoLD SR >= replay + 0.10 with the lid error below replay's, the baseline's SR above replay's;
+  beside it (not criteria) the imitator's probe range and ``static_sr``, the SR of an object that never
+  moves (the ``static object`` row: where it is near 1 no policy can beat a replay that leaves the
+  object standing by the margin, and SR says nothing on that clip).
 
 A ``learning_check.png`` beside it plots the curves. At tiny sizes (``--override``) the same driver is a
 CPU test (tests/test_device_drivers.py).
@@ -116,12 +119,13 @@ def check(grid, device, steps=None) -> dict:
 
     hand, task = grid["hands"][0], grid["tasks"][0]
     base = Path(grid["run_root"]) / hand / task
-    rows, curves, epochs, replay, health = [], {}, {}, None, {}
+    rows, curves, epochs, replay, health, static = [], {}, {}, None, {}, None
     for m in grid["methods"]:
         run = base / METHODS[m].name
         ev = evaluate(run, 1, device, steps=steps)
         if replay is None and ev.get("replay", {}).get("available"):
             replay = _row("replay", hand, task, ev["replay"]["aggregate"])
+        static = static or _row("static object", hand, task, ev["static_object"])
         rows.append(_row("fold" if m == "fold" else "baseline" if m == "dexmachina" else m, hand, task, ev["aggregate"]))
         curves[METHODS[m].name] = _curves(run)
     for st in ("imitator", "encoder", *(METHODS[m].name for m in grid["methods"])):
@@ -134,6 +138,7 @@ def check(grid, device, steps=None) -> dict:
     curves["imitator"] = _curves(base / "imitator")
     if replay is not None:
         rows.insert(0, replay)
+    rows.append(static)
     by = {r["method"]: r for r in rows}
     bar = {"sr_margin": SR_MARGIN}
     if "replay" in by and "fold" in by:
@@ -143,6 +148,7 @@ def check(grid, device, steps=None) -> dict:
     if "replay" in by and "baseline" in by:
         bar["baseline_above_replay"] = bool(by["baseline"]["sr"] > by["replay"]["sr"])
     bar["passed"] = bool(bar.get("fold_passed") and bar.get("baseline_above_replay"))
+    bar["static_sr"] = static["sr"]  # not a criterion: the SR of moving nothing (saturated near 1)
     probes = [x for x in curves["imitator"].get("eval/sr", []) if x is not None]
     if probes:  # not a criterion: how far the replay row's imitator moved between its probes (the H100's
         # inspire + ketchup check: 0.15-1.0 over 80 epochs, 0.157 for the final policy the replay row uses)
@@ -181,9 +187,10 @@ def plot(result, path) -> None:
             if pts:
                 ax.plot(*zip(*pts), label=st, marker="." if k.startswith("eval/") else None)
         if k.startswith("eval/"):
-            rep = next((r for r in result["rows"] if r["method"] == "replay"), None)
-            if rep is not None and rep.get(k.split("/")[1]) is not None:
-                ax.axhline(rep[k.split("/")[1]], color="k", ls="--", lw=1, label="replay")
+            for method, ls in (("replay", "--"), ("static object", ":")):
+                rep = next((r for r in result["rows"] if r["method"] == method), None)
+                if rep is not None and rep.get(k.split("/")[1]) is not None:
+                    ax.axhline(rep[k.split("/")[1]], color="k", ls=ls, lw=1, label=method)
         ax.set_title(title)
         ax.set_xlabel("epoch")
         if k == "loss/lr":
@@ -225,7 +232,7 @@ def main(argv=None) -> int:
     out.write_text(json.dumps(result, indent=2))
     plot(result, out.with_suffix(".png"))
     for r in result["rows"]:
-        print(f"{r['method']:>9}: SR {r['sr']:.3f}  pos {r['pos_cm']:.2f} cm  rot {r['rot_deg']:.2f} deg  "
+        print(f"{r['method']:>13}: SR {r['sr']:.3f}  ADD-AUC {r['add_auc']:.3f}  pos {r['pos_cm']:.2f} cm  rot {r['rot_deg']:.2f} deg  "
               f"lid {r['joint_deg']:.2f} deg")
     print("bar:", json.dumps(result["bar"]))
     return 0

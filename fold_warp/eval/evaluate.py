@@ -16,8 +16,8 @@ The object-tracking metrics of a row are ``metrics.KEYS`` (Contact Mean), or ``m
 for the CHORD rows (reward set ``chord``: CWS Mean, the temporal mean of ``info["cws_reward"]``, in
 place of Contact Mean); ``eval.json`` names them under ``metrics``.
 
-Writes ``eval.json`` (per-rollout and aggregate metrics: object tracking and hand tracking, and the
-``replay``) and ``eval_frames.npz`` (per-frame errors, the replay's with a ``replay_`` prefix, and
+Writes ``eval.json`` (per-rollout and aggregate metrics: object tracking and hand tracking, the
+``replay`` and the ``static_object`` floor: the scores of an object that never moves) and ``eval_frames.npz`` (per-frame errors, the replay's with a ``replay_`` prefix, and
 the recorded rollout: object and reference poses, every body's pose, the field, the per-step
 contact reward ``contact`` and, for the CHORD rows, CWS reward ``cws``), the input of `fold-warp
 report` and `fold-warp export-usd`.
@@ -164,6 +164,21 @@ def score(arr: dict, clip, parts: dict, keys=KEYS) -> tuple[list, dict, dict]:
     return rollouts, agg, {k: np.stack(v) for k, v in frames.items()}
 
 
+def static_object(clip, parts: dict, n: int) -> dict:
+    """The object-tracking metrics (``metrics.trajectory_metrics`` and ADD-AUC, the mean over parts) of
+    an object that never leaves its start pose (frame 0) over the evaluation's `n` post-action frames:
+    what a policy that moves nothing scores. Where its SR is already near 1 (the synthetic
+    ketchup-30-130 moves 12.4 cm and turns 21.7 deg, inside the 15 cm / 40 deg thresholds), SR cannot
+    tell a policy that carries the object from one that leaves it standing."""
+    idx = np.arange(1, n + 1)
+    rp, rq, ra = clip.object_pos[idx], clip.object_quat[idx], clip.articulation[idx]
+    hold = lambda x: np.repeat(np.asarray(x)[:1], n, 0)  # noqa: E731
+    p, q, a = hold(clip.object_pos), hold(clip.object_quat), hold(clip.articulation)
+    m = trajectory_metrics(p, q, a, rp, rq, ra)
+    return {"sr": m["sr"], "pos_cm": m["pos_cm"], "rot_deg": m["rot_deg"], "joint_deg": m["joint_deg"],
+            "add_auc": add_auc_mean(add_auc(parts, p, q, a, rp, rq, ra)), "length": m["length"], "frames": n}
+
+
 def sim_health(env) -> dict:
     """The simulator's NaN and overflow world counts as `sim_nan_worlds`, `sim_overflow_worlds`."""
     return {f"sim_{k}": v for k, v in env.sim.health().items() if k in ("nan_worlds", "overflow_worlds")}
@@ -278,7 +293,9 @@ def evaluate(run_dir, episodes: int = 1, device: str | None = None, record_field
     out = {"run": str(run), "method": stage, "hand": scene.hand_name, "task": clip.task.name, "policy": str(ppath),
            "episodes": episodes, "voc": "off (gains and force range exactly 0)", "deterministic": True,
            "metrics": list(keys), "rollouts": rollouts, "aggregate": agg, "frames": n, "rate_hz": clip.rate_hz,
-           "motion_speed": clip.task.motion_speed}
+           "motion_speed": clip.task.motion_speed,
+           "static_object": {"what": "the object held at its start pose (frame 0): the scores of moving nothing",
+                             **static_object(clip, parts, n)}}
     if st.mode == "imitator":
         out["object"] = ("prescribed: the object follows the reference, so the object metrics are zero by "
                          "construction; this row's result is the hand tracking (" + ", ".join(HAND_KEYS) + ")")
