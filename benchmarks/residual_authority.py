@@ -24,6 +24,8 @@ def main(argv=None):
     ap.add_argument("--nworld", type=int, default=16)
     ap.add_argument("--steps", type=int, default=80)
     ap.add_argument("--task-termination", type=float, default=0.6, help="DexMachina's rule (the paper preset's)")
+    ap.add_argument("--root", default=None, help="demo root (default: the synthetic demo)")
+    ap.add_argument("--format", default=None, help="the root's format (dexmachina for DexMachina's assets/arctic)")
     ap.add_argument("--device", default=None)
     ap.add_argument("--out", default="residual_authority.json")
     a = ap.parse_args(argv)
@@ -33,11 +35,12 @@ def main(argv=None):
     from fold_warp.sim.batch import resolve_device
 
     device = resolve_device(a.device)
-    scene, clip, ref = field_setup(a.hand, a.task, 256)
+    scene, clip, ref = field_setup(a.hand, a.task, 256, root=a.root, format=a.format)
     rows = residual_authority_rows(scene, clip, ref, [float(x) for x in a.levels.split(",")],
                                    [float(x) for x in a.offsets.split(",")], a.nworld, a.steps, a.task_termination,
                                    device, wrist_offsets=[float(x) for x in a.wrist_in.split(",")])
-    out = {"device": _device_name(device), "hand": a.hand, "task": a.task, "task_termination": a.task_termination,
+    out = {"device": _device_name(device), "hand": a.hand, "task": a.task, "root": a.root, "format": a.format,
+           "task_termination": a.task_termination,
            "rows": rows}
     with open(a.out, "w") as f:
         json.dump(out, f, indent=1)

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 DEVICE = Path(__file__).resolve().parents[1] / "benchmarks" / "device"
 SMOKE = DEVICE / "torch_smoke.py"
 
@@ -104,3 +106,18 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
     assert p["partial"] is True and p["rows"] == [] and p["bar"] is None and part.with_suffix(".png").exists()
     assert p["curves"]["residual"] == res["curves"]["residual"] and p["epochs"]["imitator"] == 2
     assert out.with_suffix(".png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("name", ["learning_check", "learning_check_inspire", "learning_check_inspire_real"])
+def test_learning_check_grids_load_and_train_the_four_stages(name):
+    """The device's learning-check grids: a bad key or value would stop the check only on the GPU."""
+    spec = importlib.util.spec_from_file_location("learning_check", DEVICE / "learning_check.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    from fold_warp.train.sweep import cell_stages
+
+    g = mod._grid(DEVICE.parents[1] / "configs" / "sweeps" / f"{name}.yaml", None, [])
+    assert cell_stages(g) == ["imitator", "encoder", "residual", "baseline"]
+    ov = g["overrides"]
+    assert ov["epochs.residual"] >= ov["forced_zero_epoch"] + ov["after_zero_epochs"]  # the zero phase fits
+    assert g.get("format") == ("dexmachina" if name.endswith("_real") else None)

@@ -4,7 +4,9 @@
 # check detached (gpu_check.sh MODE=start; it trains between calls while the machine is held), then runs
 # the GPU tests beside it (their timing does not matter; the check's throughput is shared with them).
 #   carry: .devwheels/c4 .devwheels/install.sh .wcache_sm90
-#   bash benchmarks/device/gpu_burst.sh        (GRIDS="a i": allegro + box and inspire + ketchup; T=test timeout;
+#   bash benchmarks/device/gpu_burst.sh        (GRIDS="a i r": allegro + box, inspire + ketchup, inspire + the real
+#                                               ketchup: carry .realdata, a copy of DexMachina's arctic/ketchup and
+#                                               processed/s01/ketchup_use_01.npy, ignored; T=test timeout;
 #                                               TESTS=paths and K=expression narrow the tests; GRIDS=none: no check;
 #                                               KL=N: first the frozen-actor KL of an N-epoch imitator)
 # Later calls: OUT=$OUT/a MODE=wait W=560 bash benchmarks/device/gpu_check.sh (LC=/tmp/lc2 for the second).
@@ -22,6 +24,8 @@ for g in ${GRIDS:-a}; do
     a) OUT=$OUT/a OVERRIDES="${OVERRIDES:-}" MODE=start bash benchmarks/device/gpu_check.sh ;;
     i) GRID=configs/sweeps/learning_check_inspire.yaml LC=/tmp/lc2 OUT=$OUT/i OVERRIDES="${OVERRIDES:-}" MODE=start \
          bash benchmarks/device/gpu_check.sh ;;
+    r) ROOT=$PWD/.realdata/arctic GRID=configs/sweeps/learning_check_inspire_real.yaml LC=/tmp/lc3 OUT=$OUT/r \
+         OVERRIDES="${OVERRIDES:-}" MODE=start bash benchmarks/device/gpu_check.sh ;;
   esac
 done
 if [ -n "${KL:-}" ]; then  # KL=N: N imitator epochs, the first 5 with the actor frozen: their KL must be ~0

@@ -6,7 +6,8 @@
 #                                                    (setsid; log /tmp/lc/log), return at once
 #   MODE=wait W=540 bash benchmarks/device/gpu_check.sh   wait up to W s for it, then copy its JSON, plot,
 #                                                    log and run records (runs.tgz) to $OUT
-# GRID=... picks another grid (configs/sweeps/learning_check_inspire.yaml: inspire + ketchup-30-130); LC=/tmp/lc
+# GRID=... picks another grid (configs/sweeps/learning_check_inspire.yaml: inspire + ketchup-30-130); ROOT=... its
+# demo root (default: the synthetic demo in /tmp/demos; a real grid's DexMachina folder, carried); LC=/tmp/lc
 # its folder; OVERRIDES="key=value ..." on top of the grid's (a shorter budget when device time is short).
 set -u
 src=${SRC:-$(cd "$(dirname "$0")/../.." && pwd)}
@@ -22,10 +23,10 @@ start)
   [ -e fold_warp/kernels ] || ln -s ../kernels fold_warp/kernels
   [ -d .wcache_sm90 ] && cp -rn .wcache_sm90/* /tmp/warpcache/ 2>/dev/null
   export PYTHONPATH="$snap${PYTHONPATH:+:$PYTHONPATH}"
-  [ -d /tmp/demos/raw_seqs ] || python3 -m fold_warp.cli demo synth --out /tmp/demos > /dev/null 2>&1
+  [ -n "${ROOT:-}" ] || [ -d /tmp/demos/raw_seqs ] || python3 -m fold_warp.cli demo synth --out /tmp/demos > /dev/null 2>&1
   ov=(); for kv in ${OVERRIDES:-}; do ov+=(--override "$kv"); done
   setsid nohup python3 benchmarks/device/learning_check.py --grid "${GRID:-configs/sweeps/learning_check.yaml}" \
-    --root /tmp/demos --device cuda --split --run-root "$lc/runs" --out "$lc/learning_check.json" "${ov[@]}" \
+    --root "${ROOT:-/tmp/demos}" --device cuda --split --run-root "$lc/runs" --out "$lc/learning_check.json" "${ov[@]}" \
     > "$lc/log" 2>&1 < /dev/null &
   echo "started $! at $(date +%T)"; sleep 20; tail -5 "$lc/log";;
 wait)
