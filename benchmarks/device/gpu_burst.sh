@@ -24,7 +24,7 @@ for g in ${GRIDS:-a}; do
     a) OUT=$OUT/a OVERRIDES="${OVERRIDES:-}" MODE=start bash benchmarks/device/gpu_check.sh ;;
     i) GRID=configs/sweeps/learning_check_inspire.yaml LC=/tmp/lc2 OUT=$OUT/i OVERRIDES="${OVERRIDES:-}" MODE=start \
          bash benchmarks/device/gpu_check.sh ;;
-    r) ROOT=$PWD/.realdata/arctic GRID=configs/sweeps/learning_check_inspire_real.yaml LC=/tmp/lc3 OUT=$OUT/r \
+    r) ROOT=.realdata/arctic GRID=configs/sweeps/learning_check_inspire_real.yaml LC=/tmp/lc3 OUT=$OUT/r \
          OVERRIDES="${OVERRIDES:-}" MODE=start bash benchmarks/device/gpu_check.sh ;;
   esac
 done

@@ -20,6 +20,9 @@ start)
   rm -rf "$snap" && mkdir -p "$snap"  # two checks with different LC folders can run side by side
   (cd "$src" && tar --exclude=./.devwheels --exclude=./.whl --exclude=./.git --exclude=./.venv -cf - .) | (cd "$snap" && tar -xf -)
   cd "$snap" || exit 1
+  # a relative ROOT is the snapshot's copy: the working tree's carried copy is gone at the next call that
+  # does not carry it (the first real-data check lost its root between the imitator and the encoder)
+  case "${ROOT:-}" in ""|/*) ;; *) ROOT=$snap/$ROOT ;; esac
   [ -e fold_warp/kernels ] || ln -s ../kernels fold_warp/kernels
   [ -d .wcache_sm90 ] && cp -rn .wcache_sm90/* /tmp/warpcache/ 2>/dev/null
   export PYTHONPATH="$snap${PYTHONPATH:+:$PYTHONPATH}"
