@@ -76,8 +76,13 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
             "epochs.encoder=2", "epochs.residual=3", "epochs.baseline=3", "forced_zero_epoch=1", "after_zero_epochs=2",
             "eval_every=100", "bc_warmstart_steps=2", "encoder.samples_per_step=1", "selection_window=2"]
     assert mod.main(["--root", str(synth_root), "--device", "cpu", "--run-root", str(tmp_path / "runs"),
-                     "--eval-steps", "20", "--out", str(out)] + sum([["--override", o] for o in tiny], [])) == 0
+                     "--eval-steps", "20", "--seed", "3", "--out", str(out)] + sum([["--override", o] for o in tiny], [])) == 0
     res = json.loads(out.read_text())
+    import yaml
+
+    cfgs = [yaml.safe_load((tmp_path / "runs" / "allegro" / "box-30-230-s01-use_01" / st / "config.yaml").read_text())
+            for st in ("imitator", "residual", "baseline")]
+    assert res["seed"] == 3 and [c["train"]["seed"] for c in cfgs] == [3, 3, 3]  # every stage trains on --seed
     assert res["device_name"] == "cpu" and res["hand"] == "allegro" and res["task"] == "box-30-230-s01-use_01"
     assert [r["method"] for r in res["rows"]] == ["replay", "fold", "baseline", "static object"]
     for r in res["rows"]:

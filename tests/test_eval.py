@@ -244,6 +244,24 @@ def test_replay_row_is_the_imitators_mean_on_the_dynamic_object_at_zero_assistan
     np.testing.assert_allclose(z["replay_pos_err_m"], z["pos_err_m"], atol=0)
 
 
+def test_every_evaluation_carries_the_static_object_floor(runs, evaluated):
+    """eval.json's `static_object`: the clip's object held at frame 0 over the evaluated frames, scored by
+    the same metrics as the rows (the same for every stage of one clip)."""
+    from fold_warp.eval.evaluate import static_object
+    from fold_warp.eval.metrics import sample_part_points
+    from fold_warp.rl import TrainConfig
+    from fold_warp.rl.setup import setup_run
+
+    base, kw = runs
+    scene, clip, _ = setup_run(TrainConfig(run_dir=str(base / "residual"), **kw), "residual")
+    want = static_object(clip, sample_part_points(scene.obj, 300, 0), STEPS)
+    for st, ev in evaluated.items():
+        got = ev["static_object"]
+        assert got["frames"] == ev["frames"] == STEPS and got["what"].startswith("the object held"), st
+        assert {k: got[k] for k in want} == want, st
+    assert want["sr"] == 1.0  # the synthetic ketchup never leaves the SR thresholds of its start pose
+
+
 def test_baseline_replay_comes_from_the_sibling_imitator_or_says_there_is_none(runs, evaluated, tmp_path):
     import shutil
 

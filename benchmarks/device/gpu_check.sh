@@ -8,7 +8,7 @@
 #                                                    log and run records (runs.tgz) to $OUT
 # GRID=... picks another grid (configs/sweeps/learning_check_inspire.yaml: inspire + ketchup-30-130); ROOT=... its
 # demo root (default: the synthetic demo in /tmp/demos; a real grid's DexMachina folder, carried); LC=/tmp/lc
-# its folder; OVERRIDES="key=value ..." on top of the grid's (a shorter budget when device time is short).
+# its folder; SEED=N the training seed (default 0); OVERRIDES="key=value ..." on top of the grid's (a shorter budget when device time is short).
 set -u
 src=${SRC:-$(cd "$(dirname "$0")/../.." && pwd)}
 lc=${LC:-/tmp/lc}
@@ -29,7 +29,7 @@ start)
   [ -n "${ROOT:-}" ] || [ -d /tmp/demos/raw_seqs ] || python3 -m fold_warp.cli demo synth --out /tmp/demos > /dev/null 2>&1
   ov=(); for kv in ${OVERRIDES:-}; do ov+=(--override "$kv"); done
   setsid nohup python3 benchmarks/device/learning_check.py --grid "${GRID:-configs/sweeps/learning_check.yaml}" \
-    --root "${ROOT:-/tmp/demos}" --device cuda --split --run-root "$lc/runs" --out "$lc/learning_check.json" "${ov[@]}" \
+    --root "${ROOT:-/tmp/demos}" --seed "${SEED:-0}" --device cuda --split --run-root "$lc/runs" --out "$lc/learning_check.json" "${ov[@]}" \
     > "$lc/log" 2>&1 < /dev/null &
   echo "started $! at $(date +%T)"; sleep 20; tail -5 "$lc/log";;
 wait)

@@ -20,7 +20,7 @@ CPU test (tests/test_device_drivers.py).
 
     python benchmarks/device/learning_check.py --root DEMOS --device cuda --out $OUT/learning_check.json
         [--grid configs/sweeps/learning_check.yaml] [--run-root R] [--split] [--override key=value ...]
-        [--eval-steps N]   (fewer than the whole clip: quick checks only)
+        [--eval-steps N]   (fewer than the whole clip: quick checks only)  [--seed S]  (the training seed)
     python benchmarks/device/learning_check.py --root DEMOS --run-root R --partial "NVIDIA H200" --out ...
         (a check cut off: the curves of R's runs so far, without evaluating)
 """
@@ -57,9 +57,9 @@ def _grid(path, run_root, overrides) -> dict:
     return g
 
 
-def _train(grid, root, device, split: bool, log_dir: Path) -> dict:
-    """The cell's stages: the shared ones (imitator, encoder) in this process, then the methods' own
-    stages, as concurrent processes on the one device with `split`."""
+def _train(grid, root, device, split: bool, log_dir: Path, seed: int = 0) -> dict:
+    """The cell's stages (training seed `seed`): the shared ones (imitator, encoder) in this process, then
+    the methods' own stages, as concurrent processes on the one device with `split`."""
     from fold_warp.rl.stages import METHODS
     from fold_warp.train.sweep import cell_stages, run_cell
 
@@ -69,7 +69,7 @@ def _train(grid, root, device, split: bool, log_dir: Path) -> dict:
     shared = [s for s in stages if s not in own]
     times = {}
     t0 = time.time()
-    run_cell(hand, task, shared, grid, root, device)
+    run_cell(hand, task, shared, grid, root, device, seed)
     times["shared_s"] = time.time() - t0
     t0 = time.time()
     if split and len(own) > 1:
@@ -80,14 +80,14 @@ def _train(grid, root, device, split: bool, log_dir: Path) -> dict:
             code = ("import json, logging, sys; from fold_warp.train.sweep import run_cell; "
                     "logging.basicConfig(level=logging.INFO, format='%(message)s', stream=sys.stderr); "
                     f"g = json.load(open({str(gpath)!r})); run_cell({hand!r}, {task!r}, [{st!r}], g, {str(root)!r}, "
-                    f"{device!r})")
+                    f"{device!r}, {seed!r})")
             log = open(log_dir / f"learning_check_{st}.log", "w")
             procs.append((st, subprocess.Popen([sys.executable, "-c", code], stdout=log, stderr=subprocess.STDOUT)))
         failed = [st for st, p in procs if p.wait() != 0]
         if failed:
             raise SystemExit(f"learning check: stage(s) {failed} failed (logs in {log_dir})")
     else:
-        run_cell(hand, task, own, grid, root, device)
+        run_cell(hand, task, own, grid, root, device, seed)
     times["methods_s"] = time.time() - t0
     return times
 
@@ -211,6 +211,8 @@ def main(argv=None) -> int:
     ap.add_argument("--run-root", default=None, help="where the runs go (default: the grid's run_root)")
     ap.add_argument("--split", action="store_true", help="the methods' stages as concurrent processes")
     ap.add_argument("--override", action="append", default=[], help="key=value on top of the grid's overrides")
+    ap.add_argument("--seed", type=int, default=0, help="the training seed of every stage (one check per seed: "
+                    "a result on one seed is one draw)")
     ap.add_argument("--eval-steps", type=int, default=None, help="evaluate this many steps (default: the whole clip)")
     ap.add_argument("--partial", metavar="DEVICE_NAME", default=None,
                     help="no training: the curves of the runs under --run-root so far (a check cut off), on DEVICE_NAME")
@@ -226,8 +228,9 @@ def main(argv=None) -> int:
         print("partial:", json.dumps(result["epochs"]))
         return 0
     t0 = time.time()
-    times = _train(grid, a.root, a.device, a.split, out.parent)
+    times = _train(grid, a.root, a.device, a.split, out.parent, a.seed)
     result = check(grid, a.device, a.eval_steps)
+    result["seed"] = a.seed
     result["wall_s"] = {**times, "total_s": time.time() - t0}
     out.write_text(json.dumps(result, indent=2))
     plot(result, out.with_suffix(".png"))

@@ -21,6 +21,9 @@
 # from epoch ~30 to the forced zero, and at zero every policy's episodes last 15-17 steps. The cell is
 # beyond the residual's reach: its full output as a constant squeeze keeps the box 20.9 steps against
 # 17.9 (benchmarks/residual_authority.py --wrist-in; the reference grasp presses the box with < 1 N).
+# Its replay row was the box left standing (eval.json's static_object: SR 0.550, lid 34.10 deg); inspire
+# cannot carry this box either (21.9 steps against 18.8, benchmarks/results/cpu_2026-12-24/). The check
+# that passes is configs/sweeps/learning_check_inspire_real.yaml (the real ketchup clip).
 #   python benchmarks/device/learning_check.py --root DEMOS --device cuda --split --out $OUT/learning_check.json
 hands: [allegro]
 tasks: [box-30-230-s01-use_01]

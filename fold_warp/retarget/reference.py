@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -63,7 +64,7 @@ class Reference:
                 arrays[f"{name}.{side}"] = getattr(self, name)[side]
         meta = {"format": FORMAT_VERSION, "hand": self.hand, "task": self.task, "rate_hz": self.rate_hz,
                 "robot_links": self.robot_links, "metrics": self.metrics, "config": self.config}
-        tmp = path.with_name(path.name + ".tmp.npz")
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp.npz")  # one per process: two writers never share it
         np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
         tmp.replace(path)
         return path
