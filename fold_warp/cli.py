@@ -204,8 +204,8 @@ def cmd_evaluate(args):
             print(f"replay: none ({rep['reason']})")
         st = res.get("static_object")
         if st:  # the floor: where its SR is ~1 the clip's SR cannot tell a policy from one that moves nothing
-            print("static object (held at its start pose, " + ", ".join(f"{k} {st[k]:.3f}" for k in
-                                                               ("sr", "add_auc", "pos_cm", "rot_deg", "joint_deg")) + ")")
+            keys = ("sr", "add_auc", "pos_cm", "rot_deg", "joint_deg")
+            print("static object (held at its start pose, " + ", ".join(f"{k} {st[k]:.3f}" for k in keys) + ")")
 
 
 def cmd_report(args):

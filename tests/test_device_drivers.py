@@ -76,7 +76,8 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
             "epochs.encoder=2", "epochs.residual=3", "epochs.baseline=3", "forced_zero_epoch=1", "after_zero_epochs=2",
             "eval_every=100", "bc_warmstart_steps=2", "encoder.samples_per_step=1", "selection_window=2"]
     assert mod.main(["--root", str(synth_root), "--device", "cpu", "--run-root", str(tmp_path / "runs"),
-                     "--eval-steps", "20", "--seed", "3", "--out", str(out)] + sum([["--override", o] for o in tiny], [])) == 0
+                     "--eval-steps", "20", "--seed", "3", "--out", str(out)]
+                    + sum([["--override", o] for o in tiny], [])) == 0
     res = json.loads(out.read_text())
     import yaml
 

@@ -235,8 +235,8 @@ def main(argv=None) -> int:
     out.write_text(json.dumps(result, indent=2))
     plot(result, out.with_suffix(".png"))
     for r in result["rows"]:
-        print(f"{r['method']:>13}: SR {r['sr']:.3f}  ADD-AUC {r['add_auc']:.3f}  pos {r['pos_cm']:.2f} cm  rot {r['rot_deg']:.2f} deg  "
-              f"lid {r['joint_deg']:.2f} deg")
+        print(f"{r['method']:>13}: SR {r['sr']:.3f}  ADD-AUC {r['add_auc']:.3f}  pos {r['pos_cm']:.2f} cm  "
+              f"rot {r['rot_deg']:.2f} deg  lid {r['joint_deg']:.2f} deg")
     print("bar:", json.dumps(result["bar"]))
     return 0
 

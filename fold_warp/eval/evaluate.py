@@ -17,10 +17,11 @@ for the CHORD rows (reward set ``chord``: CWS Mean, the temporal mean of ``info[
 place of Contact Mean); ``eval.json`` names them under ``metrics``.
 
 Writes ``eval.json`` (per-rollout and aggregate metrics: object tracking and hand tracking, the
-``replay`` and the ``static_object`` floor: the scores of an object that never moves) and ``eval_frames.npz`` (per-frame errors, the replay's with a ``replay_`` prefix, and
-the recorded rollout: object and reference poses, every body's pose, the field, the per-step
-contact reward ``contact`` and, for the CHORD rows, CWS reward ``cws``), the input of `fold-warp
-report` and `fold-warp export-usd`.
+``replay`` and the ``static_object`` floor: the scores of an object that never moves) and
+``eval_frames.npz`` (per-frame errors, the replay's with a ``replay_`` prefix, and the recorded
+rollout: object and reference poses, every body's pose, the field, the per-step contact reward
+``contact`` and, for the CHORD rows, CWS reward ``cws``), the input of `fold-warp report` and
+`fold-warp export-usd`.
 """
 
 from __future__ import annotations
