@@ -114,7 +114,8 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
     assert out.with_suffix(".png").stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("name", ["learning_check", "learning_check_inspire", "learning_check_inspire_real"])
+@pytest.mark.parametrize("name", ["learning_check", "learning_check_inspire", "learning_check_inspire_real",
+                                  "learning_check_allegro_real"])
 def test_learning_check_grids_load_and_train_the_four_stages(name):
     """The device's learning-check grids: a bad key or value would stop the check only on the GPU."""
     spec = importlib.util.spec_from_file_location("learning_check", DEVICE / "learning_check.py")

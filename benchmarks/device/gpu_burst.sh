@@ -5,7 +5,8 @@
 # the GPU tests beside it (their timing does not matter; the check's throughput is shared with them).
 #   carry: .devwheels/c4 .devwheels/install.sh .wcache_sm90
 #   bash benchmarks/device/gpu_burst.sh        (GRIDS="a i r": allegro + box, inspire + ketchup, inspire + the real
-#                                               ketchup: carry .realdata, a copy of DexMachina's arctic/ketchup and
+#                                               ketchup, ar: allegro + the real ketchup (LC=/tmp/lc4): carry
+#                                               .realdata, a copy of DexMachina's arctic/ketchup and
 #                                               processed/s01/ketchup_use_01.npy, ignored; T=test timeout;
 #                                               TESTS=paths and K=expression narrow the tests; GRIDS=none: no check;
 #                                               KL=N: first the frozen-actor KL of an N-epoch imitator)
@@ -25,6 +26,8 @@ for g in ${GRIDS:-a}; do
     i) GRID=configs/sweeps/learning_check_inspire.yaml LC=/tmp/lc2 OUT=$OUT/i OVERRIDES="${OVERRIDES:-}" MODE=start \
          bash benchmarks/device/gpu_check.sh ;;
     r) ROOT=.realdata/arctic GRID=configs/sweeps/learning_check_inspire_real.yaml LC=/tmp/lc3 OUT=$OUT/r \
+         OVERRIDES="${OVERRIDES:-}" MODE=start bash benchmarks/device/gpu_check.sh ;;
+    ar) ROOT=.realdata/arctic GRID=configs/sweeps/learning_check_allegro_real.yaml LC=/tmp/lc4 OUT=$OUT/ar \
          OVERRIDES="${OVERRIDES:-}" MODE=start bash benchmarks/device/gpu_check.sh ;;
   esac
 done

@@ -1,0 +1,16 @@
+# The learning check on a real clip with a second hand (issues 27 and 29): allegro + ketchup-30-130-s01-use_01
+# from DexMachina's processed ARCTIC data with the real ketchup model, at the budget and schedule of
+# configs/sweeps/learning_check_inspire_real.yaml (which passed on the H200 with inspire). Allegro retargets
+# this clip at 10.1 mm mean fingertip error, 41.6 max, 2.0 mm penetration (CPU, this round).
+#   ROOT=DEXMACHINA/assets/arctic GRID=configs/sweeps/learning_check_allegro_real.yaml LC=/tmp/lc4 \
+#     MODE=start bash benchmarks/device/gpu_check.sh          (gpu_burst.sh: GRIDS=ar)
+hands: [allegro]
+tasks: [ketchup-30-130-s01-use_01]
+methods: [fold, dexmachina]
+preset: paper
+format: dexmachina
+run_root: runs/learning_check_allegro_real
+overrides: {epochs.imitator: 300, epochs.encoder: 60, epochs.residual: 300, epochs.baseline: 300,
+            forced_zero_epoch: 150, after_zero_epochs: 150, checkpoint_every: 20, eval_every: 10,
+            bc_warmstart_steps: 1000, ppo.critic_warmup_epochs: 5,
+            voc.wait_epochs: 20, voc.min_spacing: 6, voc.decay: 0.8, residual_init_log_std: 0.5}
