@@ -250,6 +250,26 @@ def test_every_task_config_resolves_on_the_synthetic_root(synth_root):
     assert load_task("s01_box_use_01").end is None
 
 
+def test_every_synthetic_task_clip_leaves_the_sr_thresholds_of_its_start_pose(synth_root):
+    """An object left standing must fail SR on the synthetic clips, or SR cannot tell a policy that
+    carries it from one that moves nothing (with lifts of 8-16 cm every clip but box-30-230 scored
+    a standing object SR 1.0). The clip held at its first frame, scored as the evaluation does."""
+    from fold_warp.data.synthetic import LIFT_RANGE
+    from fold_warp.eval.metrics import POS_THRESH, trajectory_metrics
+
+    assert LIFT_RANGE[0] > POS_THRESH
+    for t in list_tasks():
+        c = load_clip(t, synth_root)
+        p, q, a = c.object_pos, c.object_quat, c.articulation
+        hold = lambda x: np.repeat(x[:1], len(x), 0)  # noqa: E731
+        m = trajectory_metrics(hold(p), hold(q), hold(a), p, q, a)
+        lift = p[:, 2].max() - p[0, 2]
+        if t.name == "notebook-253-400-s02-use_01":  # starts in the air, after the lift
+            assert lift < 0.01 and m["sr"] > 0.5, (t.name, lift, m["sr"])
+            continue
+        assert lift > POS_THRESH and m["sr"] < 0.6, (t.name, lift, m["sr"])
+
+
 def test_task_names_parse_and_reject():
     t = parse_task_name("laptop-10-90-s03-use_02")
     assert (t.object, t.sequence, t.start, t.end) == ("laptop", "s03/laptop_use_02", 10, 90)

@@ -259,7 +259,7 @@ def test_every_evaluation_carries_the_static_object_floor(runs, evaluated):
         got = ev["static_object"]
         assert got["frames"] == ev["frames"] == STEPS and got["what"].startswith("the object held"), st
         assert {k: got[k] for k in want} == want, st
-    assert want["sr"] == 1.0  # the synthetic ketchup never leaves the SR thresholds of its start pose
+    assert want["sr"] == 1.0  # in its first STEPS frames the synthetic ketchup has not left the SR thresholds
 
 
 def test_baseline_replay_comes_from_the_sibling_imitator_or_says_there_is_none(runs, evaluated, tmp_path):

@@ -9,7 +9,9 @@
 #                                               .realdata, a copy of DexMachina's arctic/ketchup and
 #                                               processed/s01/ketchup_use_01.npy, ignored; T=test timeout;
 #                                               TESTS=paths and K=expression narrow the tests; GRIDS=none: no check;
-#                                               KL=N: first the frozen-actor KL of an N-epoch imitator)
+#                                               KL=N: first the frozen-actor KL of an N-epoch imitator;
+#                                               GRIDS="r:1 ar": a grid's training seed after a colon;
+#                                               BENCH=train,train_pg: gpu_bench.sh's suite first; TESTS=none)
 # Later calls: OUT=$OUT/a MODE=wait W=560 bash benchmarks/device/gpu_check.sh (LC=/tmp/lc2 for the second).
 set -u
 cd "$(dirname "$0")/../.." || exit 1
@@ -20,7 +22,12 @@ mkdir -p /tmp/warpcache "$OUT"
 [ -d .wcache_sm90 ] && cp -rn .wcache_sm90/* /tmp/warpcache/ 2>/dev/null
 export WARP_CACHE_PATH=/tmp/warpcache PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 nvidia-smi -L
-for g in ${GRIDS:-a}; do
+# BENCH=suite: gpu_bench.sh's SUITE first, on the idle GPU (the checks would share it)
+[ -n "${BENCH:-}" ] && SUITE=$BENCH bash benchmarks/device/gpu_bench.sh
+seed0=${SEED:-0}
+for gs in ${GRIDS:-a}; do
+  g=${gs%%:*}; SEED=$seed0; [ "$g" != "$gs" ] && SEED=${gs#*:}  # GRIDS="r:1 ar": r with training seed 1
+  export SEED
   case $g in
     a) OUT=$OUT/a OVERRIDES="${OVERRIDES:-}" MODE=start bash benchmarks/device/gpu_check.sh ;;
     i) GRID=configs/sweeps/learning_check_inspire.yaml LC=/tmp/lc2 OUT=$OUT/i OVERRIDES="${OVERRIDES:-}" MODE=start \
@@ -46,6 +53,6 @@ print("step_mode:", s.get("step_mode"), " frozen_actor_kl_max:", s.get("frozen_a
 EOF
   tail -3 "$OUT/kl_train.log"
 fi
-timeout "${T:-420}" python3 -m pytest -m gpu ${TESTS:-tests} ${K:+-k "$K"} -q -p no:cacheprovider -rfE --tb=short --durations=10 2>&1 | tee "$OUT/gpu_tests.log" | tail -40
+[ "${TESTS:-}" = none ] || timeout "${T:-420}" python3 -m pytest -m gpu ${TESTS:-tests} ${K:+-k "$K"} -q -p no:cacheprovider -rfE --tb=short --durations=10 2>&1 | tee "$OUT/gpu_tests.log" | tail -40
 tail -3 /tmp/lc/log 2>/dev/null
 exit 0

@@ -47,6 +47,7 @@ EXTRA_SEQUENCES = ("s02/notebook_use_01", "s07/box_grab_01")  # named by the pap
 _HOME_QUAT = np.array([np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0])  # object -y (its "up") -> world +z
 CONTACT_TOL = 0.004  # m: a link within 4 mm of the surface is in contact
 SAFE_PENETRATION = 0.002  # m: the most a hand may sink into the part it does not hold
+LIFT_RANGE = (0.18, 0.26)  # m: how high a clip lifts its object (uniform): past the 15 cm SR threshold
 
 
 def default_sequences(objects=None) -> list:
@@ -296,7 +297,7 @@ def synthesize(seq: str, seed: int = 0, T: int | None = None) -> dict:
     R_home = quat_to_mat(_HOME_QUAT)
     R0 = _rot([0, 0, 1], yaw0)[0] @ R_home
     c_rest = np.array([0.0, 0.0, obj.rest_height() + 1e-3 + (R0 @ c_can)[2]])
-    lift = rng.uniform(0.08, 0.16) * _minjerk(t, tl0, tl1) * (1 - _minjerk(t, td0, td1))
+    lift = rng.uniform(*LIFT_RANGE) * _minjerk(t, tl0, tl1) * (1 - _minjerk(t, td0, td1))
     w = _minjerk(t, tl1 - 4, tl1 + 20) * (1 - _minjerk(t, td0 - 24, td0))
     tau = t / FPS
 
