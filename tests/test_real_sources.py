@@ -186,8 +186,9 @@ def test_units_are_judged_on_the_whole_object(tmp_path):
 
 
 # ---------------------------------------------------------------- 3: the support from the whole clip
-def _box_clip(z_lowest, name="box-0-119-s01-use_01"):
-    """An in-memory clip of the built-in box whose lowest point follows `z_lowest` (T,) (30 fps)."""
+def _box_clip(z_lowest, name="box-0-119-s01-use_01", crop=None):
+    """An in-memory clip of the built-in box whose lowest point follows `z_lowest` (T,) (30 fps); with
+    `crop` = (start, end), (obj, the clip of those frames, the whole sequence)."""
     from fold_warp.assets.objects import get_object
     from fold_warp.data.clips import resample
     from fold_warp.data.tasks import Task
@@ -203,7 +204,39 @@ def _box_clip(z_lowest, name="box-0-119-s01-use_01"):
     parts = {n: (np.asarray(obj.part_mesh(p).vertices), np.asarray(obj.part_mesh(p).faces)) for n, p in
              (("top", 0), ("bottom", 1))}
     d = Demo("s01/box_use_01", "box", pos, quat, np.zeros(T), 30.0, hands, parts, frame_range=(0, T))
+    if crop is not None:
+        return obj, resample(d.crop(*crop), Task(name, "box", "s01/box_use_01", *crop), 60.0), d
     return obj, resample(d, Task(name, "box", "s01/box_use_01"), 60.0)
+
+
+def test_a_clip_cut_from_a_carry_gets_the_support_its_sequence_rests_on():
+    """Rest on the support at 0.95 m, lift 20 cm, hold still in the air for 1.5 s (a rest by speed),
+    carry, set down: a clip of frames 60-110 (in the air throughout) put its support under the held
+    pose, 20 cm above the one the object rests on (the synthetic mixer-30-200: 9 cm, and the VOC
+    pressed the mixer into it: 21 cm off). Its whole sequence puts it at 0.95 m."""
+    from fold_warp.sim.scene import support_for_clip
+
+    z = np.concatenate([np.full(40, 0.95), np.linspace(0.95, 1.15, 20), np.full(45, 1.15),
+                        1.15 - 0.05 * np.sin(np.arange(25) / 5.0), np.linspace(1.15, 0.95, 20), np.full(30, 0.95)])
+    obj, clip, seq = _box_clip(z, "box-60-110-s01-use_01", crop=(60, 110))
+    with pytest.warns(UserWarning, match="dips"):  # the carry's swing below the held pose
+        alone = support_for_clip(obj, clip)  # the clip's frames alone: under the held pose
+    assert alone.top == pytest.approx(1.15, abs=1e-6)
+    with pytest.warns(UserWarning, match=r"starts 20\.0 cm above its support .*lowest resting pose \(source frame"):
+        sup = support_for_clip(obj, clip, sequence=seq)
+    assert sup.top == pytest.approx(0.95, abs=1e-6) and (sup.frame < 40 or sup.frame >= 160)
+    assert sup.start_gap == pytest.approx(0.2, abs=1e-6)
+
+
+def test_no_synthetic_task_gets_a_support(synth_root):
+    """Every synthetic sequence starts and ends on the table (z = 0), so no task of it has a support,
+    wherever its frames start (mixer-30-200 and notebook-253-400 start in the air)."""
+    from fold_warp.data.tasks import list_tasks
+    from fold_warp.sim.scene import load_task_scene
+
+    for t in list_tasks():
+        _, scene = load_task_scene(t, synth_root, None, "xhand", n_anchors=8)
+        assert scene.meta.get("support") is None, (t.name, scene.meta.get("support"))
 
 
 def test_support_is_under_the_lowest_resting_pose_not_the_first_frame():
@@ -252,7 +285,7 @@ def test_real_clip_starting_in_the_air_gets_its_support_where_it_is_set_down(tmp
     first frames lifted: held 20 cm up, then lowered onto the support by frame 30. The support stays at
     DexMachina's 0.95 m, not 20 cm up under the first frame (where the clip would set the object
     down inside it)."""
-    from fold_warp.sim.scene import load_task_scene
+    from fold_warp.sim.scene import load_task_scene, object_world_points
 
     root = _dex_root(tmp_path, objects=["ketchup"])
     d = np.load(REAL / "processed" / "s01" / "ketchup_use_01.npy", allow_pickle=True).item()
@@ -263,7 +296,11 @@ def test_real_clip_starting_in_the_air_gets_its_support_where_it_is_set_down(tmp
     with pytest.warns(UserWarning, match=r"ketchup-0-60-s01-use_01: the object starts 20\.0 cm above its support"):
         clip, scene = load_task_scene("ketchup-0-60-s01-use_01", root, "dexmachina", "inspire", n_anchors=32)
     sup = scene.meta["support"]
-    assert 0.93 < sup["top"] < 0.97 and 29 <= sup["frame"] <= 36 and sup["start_gap"] == pytest.approx(0.2, abs=2e-3)
+    # the lowest resting pose of the whole sequence: set back down at its end, 0.2 mm below where it stood
+    low = [object_world_points(scene.obj, p, q, a)[:, 2].min() for p, q, a in
+           zip(clip.object_pos[60:], clip.object_quat[60:], clip.articulation[60:])]  # at rest, frames 30-60
+    assert 0.93 < sup["top"] < 0.97 and abs(sup["top"] - min(low)) < 1e-3 and sup["frame"] >= 29
+    assert sup["start_gap"] == pytest.approx(0.2, abs=2e-3)
     assert scene.meta["object"]["source"] == str(root / "ketchup")
     m = scene.model
     import mujoco

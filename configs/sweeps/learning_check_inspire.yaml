@@ -8,8 +8,10 @@
 # FoLD SR 0.364, replay 0.157, baseline 0.313; lid error not below replay's (55.30 / 55.22 deg).
 # At this full budget on an H200 (benchmarks/results/h200_2026-12-24/learning_check_inspire.json): replay
 # SR 1.000, FoLD 0.424 (ADD-AUC 0.380 against 0.129, lid 48.3 against 55.4), baseline 1.000. SR cannot
-# show learning on this synthetic clip: the bottle moves 12.4 cm and turns 21.7 deg, inside the SR
-# thresholds, so a bottle left standing scores SR 1.0 (eval.json's static_object) and so did the replay.
+# show learning on that synthetic clip: the bottle moved 12.4 cm and turned 21.7 deg, inside the SR
+# thresholds, so a bottle left standing scored SR 1.0 (eval.json's static_object) and so did the replay.
+# Since round 3's eighth session the synthetic clips lift their object 18-26 cm (data/synthetic.py
+# LIFT_RANGE), and a standing bottle scores SR 0.18 on this clip; the figures above are from the old lift.
 # The real clip of the same name does not have this problem: configs/sweeps/learning_check_inspire_real.yaml.
 #   GRID=configs/sweeps/learning_check_inspire.yaml LC=/tmp/lc2 MODE=start bash benchmarks/device/gpu_check.sh
 hands: [inspire]

@@ -1,8 +1,9 @@
 # The learning check on a real clip (issues 27 and 29): inspire + ketchup-30-130-s01-use_01 from
 # DexMachina's processed ARCTIC data with the real ketchup model, at the budget and schedule of
-# configs/sweeps/learning_check_inspire.yaml. Why a real clip: on the synthetic demo every clip but
-# box-30-230 moves its object less than the SR thresholds (ketchup-30-130: 12.4 cm, 21.7 deg), so an
-# object left standing scores SR 1.0 (eval.json's `static_object`) and SR cannot show learning; the real
+# configs/sweeps/learning_check_inspire.yaml. Why a real clip: on the synthetic demo of the time every clip
+# but box-30-230 moved its object less than the SR thresholds (ketchup-30-130: 12.4 cm, 21.7 deg), so an
+# object left standing scored SR 1.0 (eval.json's `static_object`; the synthetic lift is 18-26 cm since
+# round 3's eighth session) and SR could not show learning; the real
 # ketchup moves 21.7 cm and turns 119.5 deg, and standing still scores SR 0.17. At level 0 the residual's
 # full reach (+0.1 fingers, wrists 1 cm in) keeps the real bottle 21.6 steps against 13.1
 # (benchmarks/results/cpu_2026-12-24/residual_authority_inspire_real_ketchup_squeeze.json). 150 epochs at

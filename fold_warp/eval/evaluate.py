@@ -168,9 +168,9 @@ def score(arr: dict, clip, parts: dict, keys=KEYS) -> tuple[list, dict, dict]:
 def static_object(clip, parts: dict, n: int) -> dict:
     """The object-tracking metrics (``metrics.trajectory_metrics`` and ADD-AUC, the mean over parts) of
     an object that never leaves its start pose (frame 0) over the evaluation's `n` post-action frames:
-    what a policy that moves nothing scores. Where its SR is already near 1 (the synthetic
-    ketchup-30-130 moves 12.4 cm and turns 21.7 deg, inside the 15 cm / 40 deg thresholds), SR cannot
-    tell a policy that carries the object from one that leaves it standing."""
+    what a policy that moves nothing scores. Where its SR is already near 1 (a clip that moves its object
+    less than the 15 cm / 40 deg thresholds, as every synthetic clip but box-30-230 did before their lift
+    became 18-26 cm), SR cannot tell a policy that carries the object from one that leaves it standing."""
     idx = np.arange(1, n + 1)
     rp, rq, ra = clip.object_pos[idx], clip.object_quat[idx], clip.articulation[idx]
     hold = lambda x: np.repeat(np.asarray(x)[:1], n, 0)  # noqa: E731

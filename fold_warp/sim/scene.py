@@ -10,7 +10,7 @@ retargeting, the environment, training and evaluation: the object is the demo so
 when it has one (`fold_warp.assets.demo_objects`), else the built-in object of that name where the
 source allows it (`fold_warp.data.source`: asked for, or a synthetic layout); when the clip's object
 does not rest on the table (z = 0), a fixed ``support`` box is placed under its lowest resting pose
-over the whole clip (`support_for_clip`), the hands' home pose is raised with it, and ``scene.meta``
+over the clip's whole source sequence (`support_for_clip`), the hands' home pose is raised with it, and ``scene.meta``
 records both.
 """
 
@@ -113,34 +113,45 @@ def resting_frames(demo) -> np.ndarray:
     return rest
 
 
-def support_for_clip(obj, clip, footprint: dict | None = None) -> Support | None:
-    """The support under the clip's lowest resting pose over the whole clip (its lowest pose when the
-    object never rests), or None when that is on the table. Not the first frame's: a clip may start
-    with the object held in the air and set it down lower later (the support would then be inside
-    it). Footprint: the object's over its resting poses at that level plus a margin, or the task's
-    `support`. Warns when the clip starts well above the support or dips well into it."""
+def support_for_clip(obj, clip, footprint: dict | None = None, sequence=None) -> Support | None:
+    """The support under the lowest resting pose of the clip's whole source sequence (`sequence`, the
+    uncropped `Demo`; without it, of the clip's own frames), its lowest pose when the object never
+    rests, or None when that is on the table. Not the first frame's: a clip may start with the object
+    held in the air and set it down lower later (the support would then be inside it). Not the clip's
+    own frames alone: a clip cut from the middle of a carry (the synthetic mixer-30-200) has slow
+    frames in the air, and the support went under one of them, 9 cm above the table the object
+    started on. Footprint: the object's over its resting poses at that level plus a margin, or the
+    task's `support`. Warns when the clip starts well above the support or dips well into it."""
     import warnings
 
     d = clip.demo
-    pts = [object_world_points(obj, d.object_pos[i], d.object_quat[i], d.articulation[i]) for i in range(d.T)]
-    low = np.array([p[:, 2].min() for p in pts])
-    rest = resting_frames(d)
-    cand = np.flatnonzero(rest) if rest.any() else np.arange(d.T)
-    k = int(cand[np.argmin(low[cand])])
-    top = float(low[k])
+    seq = d if sequence is None else sequence
+    s0 = seq.frame_range[0] if seq.frame_range else 0
+    f0 = d.frame_range[0] if d.frame_range else 0
+
+    def lowest(demo, frames):
+        pts = {i: object_world_points(obj, demo.object_pos[i], demo.object_quat[i], demo.articulation[i])
+               for i in frames}
+        return pts, np.array([pts[i][:, 2].min() for i in frames])
+
+    rest = resting_frames(seq)
+    cand = np.flatnonzero(rest) if rest.any() else np.arange(seq.T)
+    pts, low_c = lowest(seq, cand)
+    k = int(cand[np.argmin(low_c)])
+    top = float(low_c.min())
     if top < TABLE_CLEARANCE:
         return None
-    f0 = d.frame_range[0] if d.frame_range else 0
-    pose = f"lowest resting pose (source frame {f0 + k})" if rest.any() else \
-        f"lowest pose (source frame {f0 + k}; the object never rests in the clip)"
+    pose = f"lowest resting pose (source frame {s0 + k})" if rest.any() else \
+        f"lowest pose (source frame {s0 + k}; the object never rests in the clip's sequence)"
     if footprint:
         c, sz, where = tuple(footprint["center"]), tuple(footprint["size"]), "task support footprint"
     else:
-        on = cand[low[cand] <= top + SUPPORT_LEVEL_TOL]
+        on = cand[low_c <= top + SUPPORT_LEVEL_TOL]
         xy = np.concatenate([pts[i][:, :2] for i in on])
         lo, hi = xy.min(0) - SUPPORT_MARGIN, xy.max(0) + SUPPORT_MARGIN
         c, sz, where = tuple((lo + hi) / 2), tuple(hi - lo), "object footprint over its resting poses at that level"
     name = getattr(clip.task, "name", "clip")
+    _, low = lowest(d, range(d.T))  # the clip's own frames: where it starts, how far it dips
     gap = float(low[0] - top)
     if gap > SUPPORT_GAP_WARN:
         warnings.warn(f"task {name}: the object starts {gap * 100:.1f} cm above its support (held in the air at "
@@ -150,7 +161,7 @@ def support_for_clip(obj, clip, footprint: dict | None = None) -> Support | None
         warnings.warn(f"task {name}: the object dips {(top - low[j]) * 1000:.0f} mm below its support's top at source "
                       f"frame {f0 + j} (moving; the support is under its {pose})", stacklevel=3)
     return Support(top=top, center=c, size=sz, thickness=min(SUPPORT_THICKNESS, top),
-                   origin=f"top = lowest object point at its {pose}; {where}", frame=f0 + k, start_gap=gap)
+                   origin=f"top = lowest object point at its {pose}; {where}", frame=s0 + k, start_gap=gap)
 
 
 @dataclass
@@ -383,7 +394,8 @@ def load_task_scene(task, root=None, format: str | None = None, hand: str = "all
 
     task = task if isinstance(task, Task) else load_task(task)
     source = resolve_source(root, format, task, **loader_kw)
-    clip = make_clip(source.load_demo(task.sequence, task.name), task, rate_hz)
+    sequence = source.load_demo(task.sequence, task.name)
+    clip = make_clip(sequence, task, rate_hz)
     obj = object_for_source(source, task.object, clip.articulation)
     lo, hi = obj.alpha_range
     if clip.articulation.min() < lo - 1e-6 or clip.articulation.max() > hi + 1e-6:
@@ -391,7 +403,7 @@ def load_task_scene(task, root=None, format: str | None = None, hand: str = "all
 
         warnings.warn(f"task {task.name}: articulation [{clip.articulation.min():.3f}, {clip.articulation.max():.3f}] "
                       f"rad leaves the {obj.name} hinge range [{lo:.3f}, {hi:.3f}]", stacklevel=2)
-    support = support_for_clip(obj, clip, task.support)
+    support = support_for_clip(obj, clip, task.support, sequence)
     home = None
     if support is not None:
         home = (clip.object_pos[0], clip.object_quat[0], float(clip.articulation[0]))
