@@ -2,7 +2,7 @@
 # imitator on one GPU call? allegro + box-30-230, the paper preset at 4096 worlds with a faster VOC
 # schedule than the paper's (x0.9 every >= 40 epochs after 100), so that the assistance falls far in a
 # short run: wait 20 epochs, then a decay of x0.8 every >= 6 epochs while the gate passes (80 -> 4.4 in
-# 13 decays, ~100 epochs at the earliest), forced to zero at 150, then 60 epochs at zero assistance;
+# 13 decays, ~100 epochs at the earliest), forced to zero at 150, then 150 epochs at zero assistance;
 # 5 critic-only epochs (not 20), a zero-assistance probe every 10 epochs. Not the paper's budget
 # (1000 / 5000 epochs). The H200 run of 2026-12-23 (benchmarks/results/h200_2026-12-23/) used x0.7
 # every >= 4 epochs: two decays 4 epochs apart took both methods from 80 to 39.2, episodes fell from
@@ -24,13 +24,17 @@
 # Its replay row was the box left standing (eval.json's static_object: SR 0.550, lid 34.10 deg); inspire
 # cannot carry this box either (21.9 steps against 18.8, benchmarks/results/cpu_2026-12-24/). The check
 # that passes is configs/sweeps/learning_check_inspire_real.yaml (the real ketchup clip).
+# Since round 3's eighth session the synthetic clips lift their object 18-26 cm (was 8-16), so the box left
+# standing scores SR 0.105 here, not 0.550, and the replay's floor fell with it; the residual and the
+# baseline get 300 epochs with 150 at zero assistance, as the real-clip check that passed did (its
+# zero-assistance episodes were still growing at 60). Not yet run at this lift.
 #   python benchmarks/device/learning_check.py --root DEMOS --device cuda --split --out $OUT/learning_check.json
 hands: [allegro]
 tasks: [box-30-230-s01-use_01]
 methods: [fold, dexmachina]
 preset: paper
 run_root: runs/learning_check
-overrides: {epochs.imitator: 300, epochs.encoder: 60, epochs.residual: 220, epochs.baseline: 220,
-            forced_zero_epoch: 150, after_zero_epochs: 60, checkpoint_every: 20, eval_every: 10,
+overrides: {epochs.imitator: 300, epochs.encoder: 60, epochs.residual: 300, epochs.baseline: 300,
+            forced_zero_epoch: 150, after_zero_epochs: 150, checkpoint_every: 20, eval_every: 10,
             bc_warmstart_steps: 1000, ppo.critic_warmup_epochs: 5,
             voc.wait_epochs: 20, voc.min_spacing: 6, voc.decay: 0.8, residual_init_log_std: 0.5}
