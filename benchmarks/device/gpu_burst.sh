@@ -53,6 +53,7 @@ print("step_mode:", s.get("step_mode"), " frozen_actor_kl_max:", s.get("frozen_a
 EOF
   tail -3 "$OUT/kl_train.log"
 fi
-[ "${TESTS:-}" = none ] || timeout "${T:-420}" python3 -m pytest -m gpu ${TESTS:-tests} ${K:+-k "$K"} -q -p no:cacheprovider -rfE --tb=short --durations=10 2>&1 | tee "$OUT/gpu_tests.log" | tail -40
+[ "${TESTS:-}" = none ] || timeout "${T:-420}" python3 -m pytest -m gpu ${TESTS:-tests} ${K:+-k "$K"} -q \
+  -p no:cacheprovider -rfE --tb=short --durations=10 2>&1 | tee "$OUT/gpu_tests.log" | tail -40
 tail -3 /tmp/lc/log 2>/dev/null
 exit 0
