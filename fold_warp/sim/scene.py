@@ -10,8 +10,8 @@ retargeting, the environment, training and evaluation: the object is the demo so
 when it has one (`fold_warp.assets.demo_objects`), else the built-in object of that name where the
 source allows it (`fold_warp.data.source`: asked for, or a synthetic layout); when the clip's object
 does not rest on the table (z = 0), a fixed ``support`` box is placed under its lowest resting pose
-over the clip's whole source sequence (`support_for_clip`), the hands' home pose is raised with it, and ``scene.meta``
-records both.
+over the clip's whole source sequence (`support_for_clip`), the hands' home pose is raised with it,
+and ``scene.meta`` records both.
 """
 
 from __future__ import annotations
@@ -134,9 +134,10 @@ def support_for_clip(obj, clip, footprint: dict | None = None, sequence=None) ->
                for i in frames}
         return pts, np.array([pts[i][:, 2].min() for i in frames])
 
+    clip_pts, low = lowest(d, range(d.T))  # the clip's own frames: where it starts, how far it dips
     rest = resting_frames(seq)
     cand = np.flatnonzero(rest) if rest.any() else np.arange(seq.T)
-    pts, low_c = lowest(seq, cand)
+    pts, low_c = (clip_pts, low[cand]) if seq is d else lowest(seq, cand)
     k = int(cand[np.argmin(low_c)])
     top = float(low_c.min())
     if top < TABLE_CLEARANCE:
@@ -151,7 +152,6 @@ def support_for_clip(obj, clip, footprint: dict | None = None, sequence=None) ->
         lo, hi = xy.min(0) - SUPPORT_MARGIN, xy.max(0) + SUPPORT_MARGIN
         c, sz, where = tuple((lo + hi) / 2), tuple(hi - lo), "object footprint over its resting poses at that level"
     name = getattr(clip.task, "name", "clip")
-    _, low = lowest(d, range(d.T))  # the clip's own frames: where it starts, how far it dips
     gap = float(low[0] - top)
     if gap > SUPPORT_GAP_WARN:
         warnings.warn(f"task {name}: the object starts {gap * 100:.1f} cm above its support (held in the air at "
