@@ -88,6 +88,11 @@ def test_learning_check_driver_at_tiny_sizes(synth_root, tmp_path):
     assert [r["method"] for r in res["rows"]] == ["replay", "fold", "baseline", "static object"]
     for r in res["rows"]:
         assert 0.0 <= r["sr"] <= 1.0 and r["pos_cm"] >= 0 and r["joint_deg"] >= 0
+    # each evaluated row says whether its rollout diverged (the H100 baseline of 2026-12-24 left the scene
+    # with a NaN world: pos 575 m, with nothing in the log line to say so)
+    assert [(r["diverged"], r["sim_nan_worlds"]) for r in res["rows"][:3]] == [(False, 0)] * 3
+    assert mod._divergence(res["rows"][0]) == "" and mod._divergence(res["rows"][3]) == ""
+    assert mod._divergence({"diverged": True, "sim_nan_worlds": 1}).startswith("  DIVERGED (1 NaN world(s)")
     assert res["budget"]["epochs"] == {"residual": 3, "baseline": 3, "imitator": 2, "encoder": 2}
     assert res["budget"]["overrides"]["voc.decay"] == 0.8  # the grid's own schedule under the tiny overrides
     assert set(res["stages"]) == {"imitator", "residual", "baseline"}  # each PPO stage's step and rollout health

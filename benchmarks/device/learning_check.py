@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 ROW_KEYS = {"sr": "sr", "pos_cm": "pos_cm", "rot_deg": "rot_deg", "joint_deg": "joint_deg", "add_auc": "add_auc",
-            "contact_mean": "contact_mean"}
+            "contact_mean": "contact_mean", "diverged": "diverged", "sim_nan_worlds": "sim_nan_worlds"}
 CURVE_KEYS = ("reward/task", "voc/kp_upper", "loss/lr", "loss/approx_kl", "loss/clip_frac", "episode/mean_length",
               "eval/sr", "eval/pos_cm", "eval/rot_deg", "eval/joint_deg")
 SR_MARGIN = 0.10
@@ -107,6 +107,14 @@ def _curves(run: Path) -> dict:
 
 def _row(method, hand, task, agg) -> dict:
     return {"method": method, "hand": hand, "task": task, **{k: agg.get(src) for k, src in ROW_KEYS.items()}}
+
+
+def _divergence(row) -> str:
+    """The log line's warning for a row whose evaluation diverged (a NaN world: its errors are not
+    tracking errors), '' otherwise."""
+    if not row.get("diverged"):
+        return ""
+    return f"  DIVERGED ({row.get('sim_nan_worlds') or 0} NaN world(s): pos/rot/lid are not tracking errors)"
 
 
 def check(grid, device, steps=None) -> dict:
@@ -236,7 +244,7 @@ def main(argv=None) -> int:
     plot(result, out.with_suffix(".png"))
     for r in result["rows"]:
         print(f"{r['method']:>13}: SR {r['sr']:.3f}  ADD-AUC {r['add_auc']:.3f}  pos {r['pos_cm']:.2f} cm  "
-              f"rot {r['rot_deg']:.2f} deg  lid {r['joint_deg']:.2f} deg")
+              f"rot {r['rot_deg']:.2f} deg  lid {r['joint_deg']:.2f} deg" + _divergence(r))
     print("bar:", json.dumps(result["bar"]))
     return 0
 

@@ -27,7 +27,9 @@
 # Since round 3's eighth session the synthetic clips lift their object 18-26 cm (was 8-16), so the box left
 # standing scores SR 0.105 here, not 0.550, and the replay's floor fell with it; the residual and the
 # baseline get 300 epochs with 150 at zero assistance, as the real-clip check that passed did (its
-# zero-assistance episodes were still growing at 60). Not yet run at this lift.
+# zero-assistance episodes were still growing at 60). Its H100 run at this lift (2026-12-24,
+# benchmarks/results/h100_2026-12-24/learning_check_allegro_box.*) fell short: every row is the box left standing
+# (SR 0.101, the static object's); the gate held kp at 51.2 from epoch ~30 to the forced zero.
 #   python benchmarks/device/learning_check.py --root DEMOS --device cuda --split --out $OUT/learning_check.json
 hands: [allegro]
 tasks: [box-30-230-s01-use_01]

@@ -2,6 +2,9 @@
 # from DexMachina's processed ARCTIC data with the real ketchup model, at the budget and schedule of
 # configs/sweeps/learning_check_inspire_real.yaml (which passed on the H200 with inspire). Allegro retargets
 # this clip at 10.1 mm mean fingertip error, 41.6 max, 2.0 mm penetration (CPU, this round).
+# Its H100 run (2026-12-24, benchmarks/results/h100_2026-12-24/learning_check_allegro_real.*) fell short of the
+# bar: FoLD SR 0.207, replay 0.167, baseline 0.172 (its episode diverged); the gate held kp at 64 from epoch ~20
+# to the forced zero, and the residual's zero-assistance episodes grew 12 -> 29 steps in the 150 epochs after.
 #   ROOT=DEXMACHINA/assets/arctic GRID=configs/sweeps/learning_check_allegro_real.yaml LC=/tmp/lc4 \
 #     MODE=start bash benchmarks/device/gpu_check.sh          (gpu_burst.sh: GRIDS=ar)
 hands: [allegro]
