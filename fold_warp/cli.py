@@ -216,6 +216,23 @@ def cmd_report(args):
     print(f"wrote {res['report']}, {res['csv']}, " + ", ".join(res["plots"]))
 
 
+def cmd_pack(args):
+    from fold_warp.train.pack import pack_runs
+
+    res = pack_runs(args.runs, args.out, args.part_mb)
+    mb = res["bytes"] / 2**20
+    print(f"packed {res['members']} files of {args.runs} ({mb:.1f} MiB; portable checkpoints: "
+          f"{', '.join(res['portable']) or 'none'}) into {', '.join(res['files'])}")
+
+
+def cmd_unpack(args):
+    from fold_warp.train.pack import unpack_runs
+
+    res = unpack_runs(args.archive, args.into)
+    print(f"unpacked {res['members']} files into {res['into']}; continue with `fold-warp train ... --resume` "
+          f"or the sweep (portable checkpoints restart the worlds)")
+
+
 def parse_frames(text: str | None) -> tuple | None:
     """``--frames a:b`` -> (a, b), control steps [a, b) with 0 <= a < b; None/empty -> None."""
     if not text:
@@ -525,6 +542,17 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--gpus", default=None, help="GPU ids for --parallel (default 0..K-1)")
     sw.add_argument("--no-eval", action="store_true")
     sw.set_defaults(func=cmd_sweep)
+
+    pk = sub.add_parser("pack", help="a run root's records and portable checkpoints in one archive, to resume elsewhere")
+    pk.add_argument("runs", help="a run folder, a cell (<run_root>/<hand>/<task>) or a sweep's run root")
+    pk.add_argument("--out", required=True, help="the archive (.tar.gz)")
+    pk.add_argument("--part-mb", type=float, default=None,
+                    help="split into OUT.part000, ... of at most this many MiB (a transport's file limit)")
+    pk.set_defaults(func=cmd_pack)
+    up = sub.add_parser("unpack", help="unpack `fold-warp pack`'s archive (or its parts) into a folder")
+    up.add_argument("archive", help="the archive; without it, its parts ARCHIVE.part000, ...")
+    up.add_argument("--into", required=True, help="the folder to unpack into (no file of the pack may exist there)")
+    up.set_defaults(func=cmd_unpack)
 
     pr = sub.add_parser("profile", help="per-stage timings").add_subparsers(dest="sub", required=True)
     pf = pr.add_parser("field", help="force-field pipeline per control step")

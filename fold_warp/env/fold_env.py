@@ -455,9 +455,28 @@ class FoldEnv(EnvTables):
         out["voc"] = self.voc.state_dict()
         return out
 
+    @staticmethod
+    def portable_state(state: dict) -> dict:
+        """`state_dict`'s output without the worlds: the curriculum (VOC gains, schedule, episode
+        statistics) and the draw counter, a few kB where the worlds take ~15 kB each (60 MB at 4096).
+        `load_state_dict` restarts every world from it at fresh start frames: the run continues with
+        its schedule and its policy, statistically but not bit for bit (``fold-warp pack``)."""
+        if state.get("portable"):
+            return dict(state)
+        return {"portable": True, "nworld": int(state["t"].shape[0]), "draws": state["draws"], "voc": state["voc"]}
+
     def load_state_dict(self, s: dict) -> None:
         if self.graph is not None:  # ep_terms and prev are replaced below: capture again
             self.graph.invalidate()
+        if s.get("portable"):  # the curriculum only (portable_state): every world starts a new episode
+            if s["nworld"] != self.nworld:
+                raise SimulationError(f"env state: a portable state of {s['nworld']} worlds, this env has "
+                                      f"{self.nworld}")
+            self.draws.load_state_dict(s["draws"])
+            self.voc.load_state_dict(s["voc"])
+            self.reset()  # gains drawn within the loaded curriculum's bounds
+            self.refresh_latent()
+            return
         for k in self._SIM_FIELDS:
             self._torch(getattr(self.sim.d, k)).copy_(s[k].to(self.tdev))
         for k, v in self._reset_views.items():

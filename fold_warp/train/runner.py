@@ -274,6 +274,10 @@ def _train_ppo(st: Stage, config, preset: Preset, run, resume, progress, ck=None
         policy.load_state_dict(ck["policy"])  # load_state_dict / set_state copy to the device
         algo.opt.load_state_dict(ck["optimizer"])
         env.load_state_dict(ck["env"])  # this rank's worlds (train() put env_rank<r>.pt there)
+        if ck["env"].get("portable"):
+            logging.getLogger(__name__).info(f"{st.name}: {ck['_path']} is portable (fold-warp pack): every world "
+                                             f"restarts at a fresh start frame; the policy, optimiser, curriculum and "
+                                             f"selection continue from epoch {ck['epoch']}")
         gen.set_state(ck["gen"])
         C.set_rng_state(ck["rng"])
         epoch0, sel = ck["epoch"], ck["selection"]
