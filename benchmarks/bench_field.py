@@ -12,6 +12,10 @@ Per world count (same states, same process):
   previous step's dual; only the field's replay is timed;
 - ``warp_ipm``: the previous one-thread-per-world kernel (method "ipm"), the "before";
 - ``proxsuite``: the ProxSuite pipeline (the reference; cold), and the speed-up of each Warp variant;
+- ``warp_warm_env`` (with ``--env-steps N``): the warm field on a sequence recorded from FoldEnv itself
+  (residual mode, random starts, physics in the loop, episode resets; actions: the reference's plus
+  Gaussian noise of ``--env-noise``, about a 0.1-scaled residual's), what the training's step solves:
+  the objects drift and the hands move with the dynamics, where ``warp_warm``'s states follow the clip;
 - solver statistics: status counts (1 = not certified), interior-point iterations and Newton steps
   (mean / max), the largest certificate gap relative to the objective; the objective gap to
   ProxSuite on the same states (relative to the ProxSuite objective), and of the warm-started
@@ -36,6 +40,51 @@ def _set_state(ff, scene, clip, ref, offset: int) -> None:
     ff.sim.reset(qpos=q)
     ff.sim.kinematics()
     ff._set_step(steps)
+
+
+def env_sequence(scene, clip, ref, nworld: int, steps: int, noise: float, device, seed: int = 0) -> list:
+    """`steps` consecutive FoldEnv states [(qpos, qvel, clip step, reset mask)] of `nworld` worlds on
+    `device` (residual mode, random starts, the field off: only the states matter), driven by the
+    reference actions plus N(0, noise) per action."""
+    import torch
+
+    from fold_warp.env import EnvConfig, FoldEnv
+
+    env = FoldEnv(scene, clip, ref, nworld, device, EnvConfig(mode="residual", field=False, random_start=True,
+                                                              seed=seed))
+    g = torch.Generator(device=env.tdev).manual_seed(seed)
+    out = []
+    for _ in range(steps):
+        a = env.reference_action()
+        a = a + noise * torch.randn(a.shape, generator=g, device=env.tdev)
+        _, _, done, _ = env.step(a)
+        out.append((env.views["qpos"].cpu().numpy().copy(), env.views["qvel"].cpu().numpy().copy(),
+                    env.t.cpu().numpy().astype(np.int64).copy(), done.cpu().numpy().copy()))
+    return out
+
+
+def _set_recorded(ff, rec) -> None:
+    q, v, t, done = rec
+    if done.any():  # a world that reset starts a new episode: its solve starts cold, as in FoldEnv
+        ff.reset_worlds(done)
+    ff.sim.reset(qpos=q, qvel=v)
+    ff.sim.kinematics()
+    ff._set_step(np.minimum(t, ff.n_steps - 1))
+
+
+def _time_recorded(ff, seq, graph: bool) -> dict:
+    """`_time` over a recorded sequence: each repeat first loads the next recorded state (untimed)."""
+    from fold_warp.profiling import time_field
+
+    def advance(r):
+        if r < 0:
+            ff.reset_worlds()
+        _set_recorded(ff, seq[r + 1])
+
+    t = time_field(ff, len(seq) - 1, graph, before_each=advance)
+    res = {"ms": t["total_ms"], "graph": t["graph"], "stages_ms": t["stages_ms"], "active_anchors": t["active_anchors"]}
+    res.update(_solver_stats(ff))
+    return res
 
 
 def _solver_stats(ff) -> dict:
@@ -94,6 +143,9 @@ def main(argv=None):
     ap.add_argument("--no-proxsuite", action="store_true")
     ap.add_argument("--no-ipm", action="store_true", help="skip the old one-thread-per-world kernel")
     ap.add_argument("--quick", action="store_true", help="CPU smoke run: --device cpu --nworld 32,128 --repeats 3")
+    ap.add_argument("--env-steps", type=int, default=0,
+                    help="also time the warm field on this many FoldEnv states (warp_warm_env); 0: not")
+    ap.add_argument("--env-noise", type=float, default=0.1, help="action noise of that rollout")
     ap.add_argument("--out", default="bench_field.json")
     args = ap.parse_args(argv)
     if args.quick:
@@ -131,6 +183,13 @@ def main(argv=None):
                   f"(ipm {row['warp_warm' + sfx]['ipm_iterations']}, newton {row['warp_warm' + sfx]['newton_steps']}, "
                   f"not converged {row['warp_warm' + sfx]['not_converged']}), warm vs cold max rel objective "
                   f"{row['warm_vs_cold_objective_gap' + sfx]['max_rel']:.1e}", flush=True)
+        if args.env_steps:
+            rec = env_sequence(scene, clip, ref, W, args.env_steps + 2, args.env_noise, device)
+            envf = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=True, block_dim=bds[0]))
+            row["warp_warm_env"] = _time_recorded(envf, rec[1:], graph)
+            e = row["warp_warm_env"]
+            print(f"nworld {W}: warm on FoldEnv states {e['ms']:.3f} ms (ipm {e['ipm_iterations']}, newton "
+                  f"{e['newton_steps']}, not converged {e['not_converged']}, active {e['active_anchors']})", flush=True)
         if not args.no_ipm:
             old = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=False, solver_method="ipm"))
             row["warp_ipm"] = _time(old, args.repeats, graph)
@@ -154,7 +213,8 @@ def main(argv=None):
         rows.append(row)
     out = {"device": device, "device_name": _device_name(device), "cpu_threads": os.cpu_count(),
            "host": platform.node(), "hand": args.hand, "task": args.task, "anchors": args.anchors,
-           "repeats": args.repeats, "block_dims": bds, "rows": rows}
+           "repeats": args.repeats, "block_dims": bds, "env_steps": args.env_steps, "env_noise": args.env_noise,
+           "rows": rows}
     with open(args.out, "w") as f:
         json.dump(out, f, indent=2)
     print(f"wrote {args.out}")

@@ -5,6 +5,9 @@
 # Its H100 run (2026-12-24, benchmarks/results/h100_2026-12-24/learning_check_allegro_real.*) fell short of the
 # bar: FoLD SR 0.207, replay 0.167, baseline 0.172 (its episode diverged); the gate held kp at 64 from epoch ~20
 # to the forced zero, and the residual's zero-assistance episodes grew 12 -> 29 steps in the 150 epochs after.
+# The next try gives the zero-assistance phase the time it was still using (the gate holds kp from epoch ~20
+# anyway): GRIDS=ar OVERRIDES="epochs.residual=500 epochs.baseline=500 forced_zero_epoch=100 after_zero_epochs=400"
+# (about 1,100 s on the H100 for both methods side by side; PACK=1 on each wait call keeps it resumable).
 #   ROOT=DEXMACHINA/assets/arctic GRID=configs/sweeps/learning_check_allegro_real.yaml LC=/tmp/lc4 \
 #     MODE=start bash benchmarks/device/gpu_check.sh          (gpu_burst.sh: GRIDS=ar)
 hands: [allegro]
