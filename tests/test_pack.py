@@ -74,3 +74,26 @@ def test_pack_then_unpack_then_resume_continues_the_run(synth_root, tmp_path, ca
     assert "not a complete fold-warp pack" in capsys.readouterr().err
     assert main(["pack", str(tmp_path / "nothing"), "--out", str(tmp_path / "x.tar.gz")]) == 2
     assert "is not a folder" in capsys.readouterr().err
+
+
+def test_a_portable_resume_of_a_residual_env_sees_the_fresh_state_s_latent(make_env):
+    """The residual's first observation after a portable load carries the latent of the restarted worlds'
+    field, not the zeros or the saved run's last latent."""
+    import warp as wp
+
+    from fold_warp.env import FoldEnv
+
+    def latent(e):  # a function of the field's current anchor positions (as the encoder is)
+        return wp.to_torch(e.field.world_pos).sum(1).repeat(1, 43)[:, :128]
+
+    env = make_env(nworld=3, mode="residual", field=True, random_start=True, seed=1)
+    env.latent_fn = latent
+    for _ in range(2):
+        env.step(torch.zeros(3, env.action_dim))
+    port = FoldEnv.portable_state(env.state_dict())
+    fresh = make_env(nworld=3, mode="residual", field=True, random_start=True, seed=1)
+    fresh.latent_fn = latent
+    fresh.load_state_dict(port)
+    assert torch.equal(fresh.t, fresh.ep_start)
+    assert float(fresh.latent.abs().sum()) > 0
+    torch.testing.assert_close(fresh.latent, latent(fresh))
