@@ -5,7 +5,7 @@ and (GPU) the captured step against the eager one across a PPO update and a norm
 import pytest
 import torch
 
-from fold_warp.rl.modules import ActorCritic
+from fold_warp.rl.modules import ActorCritic, RunningNorm
 from fold_warp.rl.policies import ResidualPolicy
 from fold_warp.rl.policy_graph import PolicyStepGraph, policy_step, storage_key
 from fold_warp.rl.ppo import PPO, PPOConfig
@@ -56,10 +56,11 @@ def test_the_policy_step_never_validates_its_distribution():
             pol.dist(obs)
 
 
-def test_storage_key_changes_when_the_normaliser_rebinds_not_when_the_optimiser_steps():
-    """A captured graph reads tensors at fixed addresses: the optimiser updates parameters in place (the
-    key, and so the graph, stays), the normaliser's update binds new statistics tensors (the key
-    changes, so the graph is captured again); load_state_dict copies in place; the inputs' shapes count."""
+def test_storage_key_stays_through_updates_and_changes_when_a_tensor_moves():
+    """A captured graph reads tensors at fixed addresses: the optimiser updates parameters in place and
+    the normalisers their statistics (the key, and so the graph, stays: the normaliser once rebound them,
+    so the graph was captured again after every epoch); load_state_dict copies in place; a rebound
+    buffer and the inputs' shapes change the key."""
     pol = _residual()
     obs, noise = torch.randn(32, 148), torch.randn(32, 6)
     key = storage_key(pol, obs, noise)
@@ -77,10 +78,37 @@ def test_storage_key_changes_when_the_normaliser_rebinds_not_when_the_optimiser_
     assert storage_key(pol, obs, noise) == key  # ... in place
     pol.load_state_dict(pol.state_dict())
     assert storage_key(pol, obs, noise) == key
-    pol.update_norm(torch.randn(50, 148))
+    norm = next(m for m in pol.modules() if isinstance(m, RunningNorm) and m.mean.shape[0] == 148 and not m.frozen)
+    m0, v0 = norm.mean.clone(), norm.var.clone()
+    pol.update_norm(torch.randn(50, 148) + 3.0)
+    assert not torch.equal(norm.mean, m0) and not torch.equal(norm.var, v0)  # the statistics moved ...
+    assert storage_key(pol, obs, noise) == key  # ... in place
+    norm.var = norm.var.clone()  # a rebound buffer: captured again
     assert storage_key(pol, obs, noise) != key
     key = storage_key(pol, obs, noise)
     assert storage_key(pol, obs[:16], noise[:16]) != key
+
+
+def test_running_norm_updates_in_place_to_the_moments_of_all_its_data():
+    """Chan's parallel update, in place, against NumPy's moments of every batch seen together with the
+    initial prior (mean 0, variance 1, weight 1e-4)."""
+    import numpy as np
+
+    norm = RunningNorm(4)
+    ptrs = [t.data_ptr() for t in (norm.mean, norm.var, norm.count)]
+    g = torch.Generator().manual_seed(3)
+    batches = [torch.randn(n, 4, generator=g, dtype=torch.float64).float() * s + o
+               for n, s, o in ((7, 1.0, 0.0), (50, 3.0, 2.0), (1, 1.0, -5.0), (200, 0.5, 1.0))]
+    for b in batches:
+        norm.update(b)
+    assert [t.data_ptr() for t in (norm.mean, norm.var, norm.count)] == ptrs
+    x = np.concatenate([b.numpy().astype(np.float64) for b in batches])
+    w0, n = 1e-4, len(x)
+    mean = x.sum(0) / (n + w0)  # the prior's mean is 0
+    var = (w0 * (1.0 + mean ** 2) + ((x - mean) ** 2).sum(0)) / (n + w0)
+    np.testing.assert_allclose(norm.mean.numpy(), mean, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(norm.var.numpy(), var, rtol=1e-4, atol=1e-5)
+    assert float(norm.count) == pytest.approx(n + w0)
 
 
 def test_the_policy_graph_is_off_by_default_and_eager_on_the_cpu():

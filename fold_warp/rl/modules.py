@@ -34,9 +34,11 @@ class RunningNorm(nn.Module):
             b_mean, b_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
         delta = b_mean - self.mean
         tot = self.count + n
+        # in place: the statistics keep their storage, so a captured policy step that reads them stays
+        # valid (rebinding them made ``rl.policy_graph`` capture again after every epoch's update)
         self.mean += delta * n / tot
-        self.var = (self.var * self.count + b_var * n + delta ** 2 * self.count * n / tot) / tot
-        self.count = tot
+        self.var.copy_((self.var * self.count + b_var * n + delta ** 2 * self.count * n / tot) / tot)
+        self.count.copy_(tot)
 
     def forward(self, x):
         return torch.clamp((x - self.mean) / torch.sqrt(self.var + 1e-8), -self.clip, self.clip)

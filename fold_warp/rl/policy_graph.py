@@ -1,5 +1,5 @@
-"""The rollout's policy step as one CUDA graph (``PPOConfig.policy_graph``; off by default until it has
-run on a GPU, and always eager on the CPU).
+"""The rollout's policy step as one CUDA graph (``PPOConfig.policy_graph``; off by default, always eager
+on the CPU).
 
 At 4096 worlds on an H100 the eager policy step (the frozen imitator's mean, the residual's mean and
 std, the noisy action, its log-probability and the critic's value: some 60 small kernels) took 4.0 ms
@@ -11,10 +11,11 @@ What the graph reads, and why replaying it stays correct:
   noise is drawn outside, eagerly, from the run's own generator: one launch, and no generator state
   inside the graph);
 - the policy's parameters and buffers at the addresses they had at capture. The optimiser updates
-  parameters in place, so the replay reads the new values. The normalisers rebind their statistics
-  (``RunningNorm.update`` assigns new tensors) and ``load_state_dict`` / ``.to`` may too, so every call
-  compares the storage addresses of all parameters and buffers (and the input shapes) with the
-  capture's, and captures again when any differs: once an epoch, after the normaliser's update.
+  parameters in place and the normalisers their statistics (``RunningNorm.update``), so the replay reads
+  the new values. ``.to`` or an assignment may still move a tensor, so every call compares the storage
+  addresses of all parameters and buffers (and the input shapes) with the capture's, and captures again
+  when any differs. (Until round 3's ninth session the normalisers rebound their statistics, so the step
+  was captured again after every epoch's update, and on the H100 it trained 8 % slower than eager.)
 
 The outputs are copied out of the graph's static buffers (the rollout keeps them across steps). A
 capture that fails leaves the policy step eager for the rest of the run, with one warning (`failed`).
