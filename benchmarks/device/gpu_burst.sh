@@ -11,7 +11,8 @@
 #                                               TESTS=paths and K=expression narrow the tests; GRIDS=none: no check;
 #                                               KL=N: first the frozen-actor KL of an N-epoch imitator;
 #                                               GRIDS="r:1 ar": a grid's training seed after a colon;
-#                                               BENCH=train,train_pg: gpu_bench.sh's suite first; TESTS=none)
+#                                               BENCH=train,train_pg: gpu_bench.sh's suite first; TESTS=none;
+#                                               RESUME=archive: one grid's check goes on from a PACK=1 pack)
 # Later calls: OUT=$OUT/a MODE=wait W=560 bash benchmarks/device/gpu_check.sh (LC=/tmp/lc2 for the second).
 set -u
 cd "$(dirname "$0")/../.." || exit 1
@@ -25,6 +26,9 @@ nvidia-smi -L
 # BENCH=suite: gpu_bench.sh's SUITE first, on the idle GPU (the checks would share it)
 [ -n "${BENCH:-}" ] && SUITE=$BENCH bash benchmarks/device/gpu_bench.sh
 seed0=${SEED:-0}
+# RESUME=<archive> (gpu_check.sh: a pack of an earlier wait call, PACK=1) belongs to one check's runs
+set -- ${GRIDS:-a}
+if [ -n "${RESUME:-}" ] && [ $# -gt 1 ]; then echo "gpu_burst: RESUME takes one grid, GRIDS has $#" >&2; exit 1; fi
 for gs in ${GRIDS:-a}; do
   g=${gs%%:*}; SEED=$seed0; [ "$g" != "$gs" ] && SEED=${gs#*:}  # GRIDS="r:1 ar": r with training seed 1
   export SEED
