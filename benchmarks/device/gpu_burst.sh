@@ -16,6 +16,9 @@
 # Later calls: OUT=$OUT/a MODE=wait W=560 bash benchmarks/device/gpu_check.sh (LC=/tmp/lc2 for the second).
 set -u
 cd "$(dirname "$0")/../.." || exit 1
+# RESUME=<archive> (gpu_check.sh: a pack of an earlier wait call, PACK=1) belongs to one check's runs
+set -- ${GRIDS:-a}
+if [ -n "${RESUME:-}" ] && [ $# -gt 1 ]; then echo "gpu_burst: RESUME takes one grid, GRIDS has $#" >&2; exit 1; fi
 bash .devwheels/install.sh 2>&1 | tail -3
 . /tmp/site/env.sh
 [ -e fold_warp/kernels ] || ln -s ../kernels fold_warp/kernels
@@ -26,9 +29,6 @@ nvidia-smi -L
 # BENCH=suite: gpu_bench.sh's SUITE first, on the idle GPU (the checks would share it)
 [ -n "${BENCH:-}" ] && SUITE=$BENCH bash benchmarks/device/gpu_bench.sh
 seed0=${SEED:-0}
-# RESUME=<archive> (gpu_check.sh: a pack of an earlier wait call, PACK=1) belongs to one check's runs
-set -- ${GRIDS:-a}
-if [ -n "${RESUME:-}" ] && [ $# -gt 1 ]; then echo "gpu_burst: RESUME takes one grid, GRIDS has $#" >&2; exit 1; fi
 for gs in ${GRIDS:-a}; do
   g=${gs%%:*}; SEED=$seed0; [ "$g" != "$gs" ] && SEED=${gs#*:}  # GRIDS="r:1 ar": r with training seed 1
   export SEED
