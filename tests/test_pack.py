@@ -46,8 +46,12 @@ def test_pack_then_unpack_then_resume_continues_the_run(synth_root, tmp_path, ca
     train("baseline", TrainConfig(run_dir=str(a), epochs=2, **kw), progress=False)
     (a / "summary.json").unlink()  # as if cut off after its second checkpoint
     saved = torch.load(a / "checkpoints" / "latest.pt", weights_only=False)
+    assert main(["pack", str(tmp_path / "a"), "--out", str(tmp_path / "p" / "cell.tar.gz")]) == 0  # whole, then
+    assert (tmp_path / "p" / "cell.tar.gz").exists()
     assert main(["pack", str(tmp_path / "a"), "--out", str(tmp_path / "p" / "cell.tar.gz"), "--part-mb", "0.3"]) == 0
-    out = capsys.readouterr().out
+    assert not (tmp_path / "p" / "cell.tar.gz").exists()  # in parts: no stale whole archive for unpack to prefer
+    assert not list((tmp_path / "p").glob("*.partial"))
+    out = capsys.readouterr().out.splitlines()[-1]
     assert "portable checkpoints: baseline/checkpoints/latest.pt" in out
     parts = sorted((tmp_path / "p").glob("cell.tar.gz.part*"))
     assert len(parts) >= 2 and all(p.stat().st_size <= 0.3 * 2**20 for p in parts)

@@ -14,6 +14,7 @@ the archive into numbered parts (``NAME.part000``, ...), for transports that lim
 from __future__ import annotations
 
 import io
+import itertools
 import tarfile
 from pathlib import Path
 
@@ -68,33 +69,42 @@ def pack_runs(run_root, out, part_mb: float | None = None) -> dict:
         raise FoldError(f"pack: no run under {root} (no config.yaml)")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    buf = io.BytesIO()
+    tmp = out.with_name(out.name + ".partial")  # streamed to disk (a sweep's root can be large), then moved or split
     portable = []
-    with tarfile.open(fileobj=buf, mode="w:gz") as tar:
-        for p in members:
-            arc = str(p.relative_to(root))
-            if p.name == "latest.pt":
-                data = portable_checkpoint(p)
-                info = tarfile.TarInfo(arc)
-                info.size, info.mtime = len(data), int(p.stat().st_mtime)
-                tar.addfile(info, io.BytesIO(data))
-                portable.append(arc)
-            else:
-                tar.add(p, arcname=arc)
-    data = buf.getvalue()
-    files = []
-    if part_mb:
-        size = max(int(part_mb * 2**20), 1)
-        for old in out.parent.glob(out.name + ".part*"):  # a shorter pack must not leave an old part behind
+    try:
+        with tarfile.open(tmp, mode="w:gz") as tar:
+            for p in members:
+                arc = str(p.relative_to(root))
+                if p.name == "latest.pt":
+                    data = portable_checkpoint(p)
+                    info = tarfile.TarInfo(arc)
+                    info.size, info.mtime = len(data), int(p.stat().st_mtime)
+                    tar.addfile(info, io.BytesIO(data))
+                    portable.append(arc)
+                else:
+                    tar.add(p, arcname=arc)
+        total = tmp.stat().st_size
+        files = []
+        for old in out.parent.glob(out.name + ".part[0-9][0-9][0-9]"):  # a shorter pack leaves no old part behind
             old.unlink()
-        for i in range(0, len(data), size):
-            f = out.with_name(f"{out.name}.part{i // size:03d}")
-            f.write_bytes(data[i:i + size])
-            files.append(str(f))
-    else:
-        out.write_bytes(data)
-        files.append(str(out))
-    return {"files": files, "members": len(members), "bytes": len(data), "portable": portable}
+        if part_mb:
+            out.unlink(missing_ok=True)  # nor a whole archive of an earlier pack, which `unpack` would read first
+            size = max(int(part_mb * 2**20), 1)
+            with open(tmp, "rb") as f:
+                for i in itertools.count():
+                    chunk = f.read(size)
+                    if not chunk:
+                        break
+                    part = out.with_name(f"{out.name}.part{i:03d}")
+                    part.write_bytes(chunk)
+                    files.append(str(part))
+            tmp.unlink()
+        else:
+            tmp.replace(out)
+            files.append(str(out))
+    finally:
+        tmp.unlink(missing_ok=True)
+    return {"files": files, "members": len(members), "bytes": total, "portable": portable}
 
 
 def unpack_runs(archive, into) -> dict:
