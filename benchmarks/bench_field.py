@@ -72,21 +72,6 @@ def _set_recorded(ff, rec) -> None:
     ff._set_step(np.minimum(t, ff.n_steps - 1))
 
 
-def _time_recorded(ff, seq, graph: bool) -> dict:
-    """`_time` over a recorded sequence: each repeat first loads the next recorded state (untimed)."""
-    from fold_warp.profiling import time_field
-
-    def advance(r):
-        if r < 0:
-            ff.reset_worlds()
-        _set_recorded(ff, seq[r + 1])
-
-    t = time_field(ff, len(seq) - 1, graph, before_each=advance)
-    res = {"ms": t["total_ms"], "graph": t["graph"], "stages_ms": t["stages_ms"], "active_anchors": t["active_anchors"]}
-    res.update(_solver_stats(ff))
-    return res
-
-
 def _solver_stats(ff) -> dict:
     info = ff.solver_info()
     out = {"status_counts": {int(k): int(v) for k, v in zip(*np.unique(info.status, return_counts=True))},
@@ -101,18 +86,18 @@ def _solver_stats(ff) -> dict:
     return out
 
 
-def _time(ff, repeats: int, graph: bool, sequence=None) -> dict:
+def _time(ff, repeats: int, graph: bool, load=None) -> dict:
     """ms per field step: graph replay on CUDA (eager elsewhere); per-stage ms (eager, timed).
-    `sequence` = (scene, clip, ref): each repeat first moves every world one clip step on (untimed),
-    the sequence starting cold."""
+    `load(ff, k)` puts every world at state k of a sequence: each repeat r first loads state r + 1
+    (untimed), the sequence starting cold from state 0."""
     from fold_warp.profiling import time_field
 
     def advance(r):
         if r < 0:
             ff.reset_worlds()
-        _set_state(ff, *sequence, r + 1)
+        load(ff, r + 1)
 
-    t = time_field(ff, repeats, graph, before_each=advance if sequence is not None else None)
+    t = time_field(ff, repeats, graph, before_each=advance if load is not None else None)
     res = {"ms": t["total_ms"], "graph": t["graph"], "stages_ms": t["stages_ms"], "active_anchors": t["active_anchors"]}
     if ff.config.solver == "warp":
         res.update(_solver_stats(ff))
@@ -171,7 +156,7 @@ def main(argv=None):
             cold = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=False, block_dim=bd))
             row["warp_cold" + sfx] = _time(cold, args.repeats, graph)
             warm = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=True, block_dim=bd))
-            row["warp_warm" + sfx] = _time(warm, args.repeats, graph, sequence=seq)
+            row["warp_warm" + sfx] = _time(warm, args.repeats, graph, load=lambda f, k: _set_state(f, *seq, k))
             # the warm-started solution on the last state of the sequence against a cold solve of it
             cold2 = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=False, block_dim=bd))
             _set_state(cold2, *seq, args.repeats)
@@ -184,9 +169,9 @@ def main(argv=None):
                   f"not converged {row['warp_warm' + sfx]['not_converged']}), warm vs cold max rel objective "
                   f"{row['warm_vs_cold_objective_gap' + sfx]['max_rel']:.1e}", flush=True)
         if args.env_steps:
-            rec = env_sequence(scene, clip, ref, W, args.env_steps + 2, args.env_noise, device)
+            rec = env_sequence(scene, clip, ref, W, args.env_steps + 2, args.env_noise, device)[1:]
             envf = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=True, block_dim=bds[0]))
-            row["warp_warm_env"] = _time_recorded(envf, rec[1:], graph)
+            row["warp_warm_env"] = _time(envf, len(rec) - 1, graph, load=lambda f, k: _set_recorded(f, rec[k]))
             e = row["warp_warm_env"]
             print(f"nworld {W}: warm on FoldEnv states {e['ms']:.3f} ms (ipm {e['ipm_iterations']}, newton "
                   f"{e['newton_steps']}, not converged {e['not_converged']}, active {e['active_anchors']})", flush=True)

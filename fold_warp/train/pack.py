@@ -4,8 +4,8 @@ training somewhere else: the next GPU session (a machine lent for 30 minutes), a
 A training checkpoint holds the worlds' simulator state (~15 kB a world: 60 MB at the paper's 4096), so
 that a resume on the same machine is exact. The pack keeps what the runs need to continue and be read
 (each stage folder's config.yaml, scalars.jsonl, summary.json, eval.json, encoder.pt, checkpoints/policy.pt
-and a finished stage's best.pt, the cell's retargeting cache) and writes an unfinished stage's latest.pt without the worlds
-(``FoldEnv.portable_state``): `train --resume` (or the sweep) on the unpacked folder continues the
+and a finished stage's best.pt, the cell's retargeting cache) and writes an unfinished stage's latest.pt
+without the worlds (``FoldEnv.portable_state``): `train --resume` (or the sweep) on the unpacked folder continues the
 policy, the optimiser, the VOC curriculum and the checkpoint selection from that epoch, with every world
 restarted at a fresh start frame: statistically the run it continues, not bit for bit. `part_mb` splits
 the archive into numbered parts (``NAME.part000``, ...), for transports that limit a file's size.
@@ -21,7 +21,12 @@ from pathlib import Path
 from fold_warp.errors import FoldError
 
 KEPT = ("config.yaml", "scalars.jsonl", "summary.json", "eval.json", "encoder.pt")
-KEPT_CHECKPOINTS = ("policy.pt", "best.pt", "latest.pt")
+KEPT_CHECKPOINTS = ("policy.pt", "best.pt")  # latest.pt: see _kept
+
+
+def _parts(archive: Path) -> list:
+    """The numbered parts of `archive` (``NAME.part000``, ...), in order."""
+    return sorted(archive.parent.glob(archive.name + ".part[0-9][0-9][0-9]"))
 
 
 def _kept(path: Path, root: Path) -> bool:
@@ -85,7 +90,7 @@ def pack_runs(run_root, out, part_mb: float | None = None) -> dict:
                     tar.add(p, arcname=arc)
         total = tmp.stat().st_size
         files = []
-        for old in out.parent.glob(out.name + ".part[0-9][0-9][0-9]"):  # a shorter pack leaves no old part behind
+        for old in _parts(out):  # a shorter pack leaves no old part behind
             old.unlink()
         if part_mb:
             out.unlink(missing_ok=True)  # nor a whole archive of an earlier pack, which `unpack` would read first
@@ -115,7 +120,7 @@ def unpack_runs(archive, into) -> dict:
     if archive.exists():
         data = archive.read_bytes()
     else:
-        parts = sorted(archive.parent.glob(archive.name + ".part[0-9][0-9][0-9]"))
+        parts = _parts(archive)
         if not parts:
             raise FoldError(f"unpack: {archive} not found (nor its parts {archive.name}.part000, ...)")
         data = b"".join(p.read_bytes() for p in parts)
