@@ -16,6 +16,8 @@ Per world count (same states, same process):
   (residual mode, random starts, physics in the loop, episode resets; actions: the reference's plus
   Gaussian noise of ``--env-noise``, about a 0.1-scaled residual's), what the training's step solves:
   the objects drift and the hands move with the dynamics, where ``warp_warm``'s states follow the clip;
+  with ``--env-warm-steps`` a list, ``warp_warm_env_ws<k>`` for each other Newton budget k of the warm
+  attempt (``FieldConfig.warm_steps``; 0: every world cold), on the same states;
 - solver statistics: status counts (1 = not certified), interior-point iterations and Newton steps
   (mean / max), the largest certificate gap relative to the objective; the objective gap to
   ProxSuite on the same states (relative to the ProxSuite objective), and of the warm-started
@@ -131,6 +133,8 @@ def main(argv=None):
     ap.add_argument("--env-steps", type=int, default=0,
                     help="also time the warm field on this many FoldEnv states (warp_warm_env); 0: not")
     ap.add_argument("--env-noise", type=float, default=0.1, help="action noise of that rollout")
+    ap.add_argument("--env-warm-steps", default="8",
+                    help="Newton budgets of the warm attempt timed on those states (a list; 0: cold; 8: the default)")
     ap.add_argument("--out", default="bench_field.json")
     args = ap.parse_args(argv)
     if args.quick:
@@ -170,11 +174,14 @@ def main(argv=None):
                   f"{row['warm_vs_cold_objective_gap' + sfx]['max_rel']:.1e}", flush=True)
         if args.env_steps:
             rec = env_sequence(scene, clip, ref, W, args.env_steps + 2, args.env_noise, device)[1:]
-            envf = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=True, block_dim=bds[0]))
-            row["warp_warm_env"] = _time(envf, len(rec) - 1, graph, load=lambda f, k: _set_recorded(f, rec[k]))
-            e = row["warp_warm_env"]
-            print(f"nworld {W}: warm on FoldEnv states {e['ms']:.3f} ms (ipm {e['ipm_iterations']}, newton "
-                  f"{e['newton_steps']}, not converged {e['not_converged']}, active {e['active_anchors']})", flush=True)
+            for ws in [int(x) for x in args.env_warm_steps.split(",")]:
+                key = "warp_warm_env" if ws == FieldConfig().warm_steps else f"warp_warm_env_ws{ws}"
+                envf = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=True, block_dim=bds[0],
+                                                                           warm_steps=ws))
+                row[key] = e = _time(envf, len(rec) - 1, graph, load=lambda f, k: _set_recorded(f, rec[k]))
+                print(f"nworld {W}: warm (warm_steps {ws}) on FoldEnv states {e['ms']:.3f} ms (ipm "
+                      f"{e['ipm_iterations']}, newton {e['newton_steps']}, not converged {e['not_converged']}, "
+                      f"active {e['active_anchors']})", flush=True)
         if not args.no_ipm:
             old = make_field(scene, clip, ref, W, device, FieldConfig(warm_start=False, solver_method="ipm"))
             row["warp_ipm"] = _time(old, args.repeats, graph)
@@ -199,6 +206,7 @@ def main(argv=None):
     out = {"device": device, "device_name": _device_name(device), "cpu_threads": os.cpu_count(),
            "host": platform.node(), "hand": args.hand, "task": args.task, "anchors": args.anchors,
            "repeats": args.repeats, "block_dims": bds, "env_steps": args.env_steps, "env_noise": args.env_noise,
+           "env_warm_steps": args.env_warm_steps,
            "rows": rows}
     with open(args.out, "w") as f:
         json.dump(out, f, indent=2)

@@ -402,7 +402,7 @@ def _ipm_iterations(w: int, lane: int, bd: int, nact: int, n_iter: int, wr: vec6
 def _allocate_tiled(
     pos: wp.array2d(dtype=wp.vec3d), nrm: wp.array2d(dtype=wp.vec3d), mask: wp.array2d(dtype=wp.int32),
     wrench: wp.array(dtype=vec6d), mu: wp.float64, fmax: wp.float64, lam: wp.float64, max_iter: int,
-    ipm_first: int, ipm_more: int, newton_steps: int, tol: wp.float64, warm: int,
+    ipm_first: int, ipm_more: int, newton_steps: int, tol: wp.float64, warm: int, warm_steps: int,
     NU: wp.array(dtype=vec6d), WOK: wp.array(dtype=wp.int32), IDX: wp.array2d(dtype=wp.int32),
     P: wp.array2d(dtype=wp.vec3d), BS: wp.array2d(dtype=wp.mat33d), X: wp.array2d(dtype=wp.vec3d),
     S: wp.array2d(dtype=vec5d), Z: wp.array2d(dtype=vec5d), DX: wp.array2d(dtype=wp.vec3d),
@@ -410,7 +410,8 @@ def _allocate_tiled(
     forces: wp.array2d(dtype=wp.vec3d), info: wp.array(dtype=vec4d), status: wp.array(dtype=wp.int32),
 ):
     """One block per world (launch_tiled). Work arrays are [world, slot]; NU/WOK: the warm-start
-    dual point per world and whether it is valid (certified, not reset)."""
+    dual point per world and whether it is valid (certified, not reset); `warm_steps`: the Newton
+    budget of the warm attempt (0: every world solves cold)."""
     w, lane = wp.tid()
     bd = wp.block_dim()
     n = pos.shape[1]
@@ -464,8 +465,8 @@ def _allocate_tiled(
     nu_best = vec6d()
     gap_best = wp.float64(1e300)
     obj_best = wp.float64(0.0)
-    if warm != 0 and WOK[w] != 0:
-        r = _newton(w, lane, bd, nact, NU[w], wr, P, BS, mu, fmax, lam, tol, newton_steps)
+    if warm != 0 and warm_steps > 0 and WOK[w] != 0:
+        r = _newton(w, lane, bd, nact, NU[w], wr, P, BS, mu, fmax, lam, tol, warm_steps)
         nt_it += int(r[8])
         if r[6] < gap_best:  # false for a non-finite warm start: it is ignored
             nu_best = vec6d(r[0], r[1], r[2], r[3], r[4], r[5])
@@ -571,13 +572,15 @@ def alloc_work_tiled(nworld: int, nanchor: int, device) -> dict:
 
 
 def allocate_tiled(pos, nrm, mask, wrench, mu, fmax, lam, max_iter, ipm_first, ipm_more, newton_steps, tol, warm,
-                   work, forces, info, status, block_dim: int = 32) -> None:
+                   work, forces, info, status, block_dim: int = 32, warm_steps: int | None = None) -> None:
     """One launch for all worlds, one block of `block_dim` lanes per world (1 on Warp's CPU backend
     unless ``wp.config.enable_cpu_blocks``). `work` from ``alloc_work_tiled``. Graph-capturable:
-    no host synchronisation, the warm flag is per world on the device (WOK)."""
+    no host synchronisation, the warm flag is per world on the device (WOK). `warm_steps`: Newton
+    steps of the warm attempt before a world falls back to the cold path (default `newton_steps`)."""
+    warm_steps = newton_steps if warm_steps is None else warm_steps
     wp.launch_tiled(_allocate_tiled, dim=[pos.shape[0]],
                     inputs=[pos, nrm, mask, wrench, wp.float64(mu), wp.float64(fmax), wp.float64(lam), int(max_iter),
-                            int(ipm_first), int(ipm_more), int(newton_steps), wp.float64(tol), int(warm)],
+                            int(ipm_first), int(ipm_more), int(newton_steps), wp.float64(tol), int(warm), int(warm_steps)],
                     outputs=[work["NU"], work["WOK"], work["IDX"], work["P"], work["BS"], work["X"], work["S"],
                              work["Z"], work["DX"], work["DXA"], forces, info, status],
                     block_dim=block_dim, device=pos.device)

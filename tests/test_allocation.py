@@ -93,6 +93,36 @@ def test_warm_start_reproduces_the_solution_in_fewer_iterations():
     assert i2.iterations.sum() <= i1.iterations.sum()
 
 
+def test_warm_steps_bound_the_warm_attempt():
+    """`warm_steps` is the warm attempt's Newton budget: 0 solves every world cold (the cold solve's
+    iterations and forces exactly); a world the warm point does not certify within the budget runs
+    the cold path after it (the cold solve's interior-point iterations, its Newton steps plus at
+    most the budget); every variant certifies the same optimum."""
+    P, Nn, mask, w = _instances("box", 12, 4)
+    w2 = w * 1.05 * (1 + 0.5 * np.random.default_rng(0).uniform(-1, 1, w.shape))
+    f_cold, i_cold = WarpAllocator(12, 256, "cpu")(P, Nn, mask, w2)
+    out = {}
+    for ws in (0, 3, 8):
+        s = WarpAllocator(12, 256, "cpu", warm_steps=ws)
+        s(P, Nn, mask, w)
+        out[ws] = s(P, Nn, mask, w2, warm=True)
+    f0, i0 = out[0]
+    np.testing.assert_array_equal(f0, f_cold)
+    np.testing.assert_array_equal(i0.iterations, i_cold.iterations)
+    np.testing.assert_array_equal(i0.newton_steps, i_cold.newton_steps)
+    i3, i8 = out[3][1], out[8][1]
+    fell = i3.iterations > 0
+    assert 0 < fell.sum() < 12 and (i8.iterations == 0).all()  # 3 steps certify some worlds warm, 8 all
+    np.testing.assert_array_equal(i3.iterations[fell], i_cold.iterations[fell])
+    assert (i3.newton_steps[fell] <= i_cold.newton_steps[fell] + 3).all()
+    assert (i3.newton_steps[~fell] <= 3).all()
+    for f, i in out.values():
+        assert (i.status == 0).all()
+        np.testing.assert_allclose(objective(f, P, w2), objective(f_cold, P, w2), rtol=1e-6, atol=1e-9)
+    with pytest.raises(AllocationError, match="warm_steps"):
+        WarpAllocator(2, 256, "cpu", warm_steps=-1)
+
+
 def test_inputs_are_checked():
     P, Nn, mask, w = _instances("box", 2, 0)
     with pytest.raises(AllocationError, match=r"wrench must be \(B, 6\)"):

@@ -31,9 +31,12 @@ def test_env_sequence_records_consecutive_env_steps(env_setup):
 def test_bench_field_times_the_warm_field_on_env_states(tmp_path):
     out = tmp_path / "f.json"
     _module().main(["--device", "cpu", "--nworld", "8", "--repeats", "3", "--env-steps", "3", "--no-proxsuite",
-                    "--no-ipm", "--out", str(out)])
+                    "--no-ipm", "--env-warm-steps", "8,0", "--out", str(out)])
     row = json.loads(out.read_text())["rows"][0]
-    e = row["warp_warm_env"]
-    assert e["ms"] > 0 and e["not_converged"] == 0 and sum(e["status_counts"].values()) == 8
-    assert 0 <= e["ipm_iterations"]["mean"] <= e["ipm_iterations"]["max"] <= 30
+    e, cold = row["warp_warm_env"], row["warp_warm_env_ws0"]
+    for r in (e, cold):
+        assert r["ms"] > 0 and r["not_converged"] == 0 and sum(r["status_counts"].values()) == 8
+        assert 0 <= r["ipm_iterations"]["mean"] <= r["ipm_iterations"]["max"] <= 30
+    # warm_steps 0: every world of the last state solved cold (the interior point runs in each)
+    assert cold["ipm_iterations"]["mean"] >= 6 > e["ipm_iterations"]["mean"]
     assert json.loads(out.read_text())["env_steps"] == 3

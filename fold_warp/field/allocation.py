@@ -162,12 +162,13 @@ class WarpAllocator:
     per polish; a world is solved (status 0) when its certified gap <= tol * objective (+1e-14 (1 +
     |w|^2)). With ``warm=True`` each world starts from its own last certified dual point (6 numbers,
     kept on the device); an uncertified or reset world (``reset_worlds``) starts cold. A bad warm
-    start costs time, never accuracy: it falls back to the cold path.
+    start costs time, never accuracy: after `warm_steps` Newton steps (default `newton_steps`; 0 =
+    always cold) it falls back to the cold path.
     method "ipm": the one-thread-per-world interior-point kernel (the previous solver)."""
 
     def __init__(self, nworld: int, nanchor: int, device: str | None = None, mu=MU, fmax=FMAX, lam=LAM,
                  max_iter: int = 30, tol: float | None = None, method: str = "tiled", block_dim: int = 32,
-                 ipm_first: int = 6, ipm_more: int = 4, newton_steps: int = 8):
+                 ipm_first: int = 6, ipm_more: int = 4, newton_steps: int = 8, warm_steps: int | None = None):
         from fold_warp.kernels import qp_ipm, qp_solver
         from fold_warp.kernels.types import vec4d, vec6d
         from fold_warp.sim.batch import init_warp, resolve_device
@@ -179,6 +180,9 @@ class WarpAllocator:
         self.nworld, self.nanchor = nworld, nanchor
         self.method, self.block_dim = method, int(block_dim)
         self.ipm_first, self.ipm_more, self.newton_steps = int(ipm_first), int(ipm_more), int(newton_steps)
+        self.warm_steps = self.newton_steps if warm_steps is None else int(warm_steps)
+        if self.warm_steps < 0:
+            raise AllocationError(f"warm_steps {warm_steps}: expected >= 0 (0: every solve cold)")
         if tol is None:
             tol = 1e-9 if method == "tiled" else 1e-10
         self.mu, self.fmax, self.lam, self.max_iter, self.tol = mu, fmax, lam, max_iter, tol
@@ -208,7 +212,7 @@ class WarpAllocator:
                 qp_solver.allocate_tiled(self.pos, self.nrm, self.mask, self.wrench, self.mu, self.fmax, self.lam,
                                          self.max_iter, self.ipm_first, self.ipm_more, self.newton_steps, self.tol,
                                          int(warm), self.work, self.forces, self.info, self.status,
-                                         block_dim=self.block_dim)
+                                         block_dim=self.block_dim, warm_steps=self.warm_steps)
             else:
                 qp_ipm.allocate_ipm(self.pos, self.nrm, self.mask, self.wrench, self.mu, self.fmax, self.lam,
                                     self.max_iter, self.tol, int(warm and self._warm_ok), self.work, self.forces,

@@ -52,6 +52,7 @@ class FieldConfig:
     solver: str = "warp"  # or "proxsuite"
     max_iter: int = 30  # interior-point iterations at most (warp)
     warm_start: bool = True  # start each world from its last certified dual point (warp), last solution (proxsuite)
+    warm_steps: int = 8  # warp "tiled": Newton steps of a warm attempt before the cold path (0: always cold)
     solver_method: str = "tiled"  # warp: "tiled" (one block per world) or "ipm" (one thread per world, the old kernel)
     block_dim: int = 32  # warp "tiled": lanes per world on CUDA (the CPU backend runs 1)
 
@@ -104,7 +105,8 @@ class ForceField:
         self.achieved, self.generalized = z(vec6), z(vec7)
         self.qp_pos = z(wp.vec3, (B, N))
         self.warp_solver = WarpAllocator(B, N, dev, config.mu, config.fmax, config.lam, config.max_iter,
-                                         method=config.solver_method, block_dim=config.block_dim)
+                                         method=config.solver_method, block_dim=config.block_dim,
+                                         warm_steps=config.warm_steps)
         self.prox_solver = ProxSuiteAllocator(config.mu, config.fmax, config.lam) if config.solver == "proxsuite" else None
         self.timings = {k: 0.0 for k in self.STAGES}
         self.calls = 0
