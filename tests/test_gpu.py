@@ -207,6 +207,30 @@ def test_tiled_allocation_cuda_matches_cpu_and_proxsuite(block_dim):
     np.testing.assert_allclose(objective(fw, P, w * 1.01), objective(WarpAllocator(B, 256, "cpu")(P, Nn, mask, w * 1.01)[0], P, w * 1.01), rtol=1e-8, atol=1e-10)
 
 
+def test_tiled_allocation_warm_steps_on_cuda_match_cpu():
+    """FieldConfig.warm_steps on CUDA: each budget (0: cold) sends the same worlds to the cold path
+    as the CPU backend, with the same Newton work and the same certified optimum."""
+    from fold_warp.field.allocation import WarpAllocator, objective
+
+    B = 128
+    P, Nn, mask, w = _alloc_instances(B)
+    w2 = w * 1.05 * (1 + 0.5 * np.random.default_rng(1).uniform(-1, 1, w.shape))
+    for ws in (0, 3):
+        out = {}
+        for dev in ("cuda", "cpu"):
+            s = WarpAllocator(B, 256, dev, warm_steps=ws)
+            s(P, Nn, mask, w)
+            out[dev] = s(P, Nn, mask, w2, warm=True)
+        (fg, ig), (fc, ic) = out["cuda"], out["cpu"]
+        assert (ig.status == 0).all() and (ic.status == 0).all()
+        # the same path per world, up to worlds that rounding certifies a step earlier or later
+        assert ((ig.iterations > 0) != (ic.iterations > 0)).sum() <= 2
+        assert abs(ig.newton_steps.mean() - ic.newton_steps.mean()) < 0.1
+        np.testing.assert_allclose(objective(fg, P, w2), objective(fc, P, w2), rtol=1e-8, atol=1e-10)
+        if ws == 0:
+            assert (ig.iterations >= 6).all()
+
+
 def test_tiled_allocation_graph_replay_matches_eager_and_resets():
     """The solver inside a CUDA graph (warm flag per world on the device): replay = eager, and a
     captured reset_worlds makes the masked worlds start cold."""
