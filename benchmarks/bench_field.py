@@ -18,8 +18,8 @@ Per world count (same states, same process):
   the objects drift and the hands move with the dynamics, where ``warp_warm``'s states follow the clip;
   with ``--env-warm-steps`` a list, ``warp_warm_env_ws<k>`` for each other Newton budget k of the warm
   attempt (``FieldConfig.warm_steps``; 0: every world cold), on the same states;
-- solver statistics: status counts (1 = not certified), interior-point iterations and Newton steps
-  (mean / max), the largest certificate gap relative to the objective; the objective gap to
+- solver statistics: status counts (1 = not certified), interior-point iterations, Newton steps and
+  dual evaluations (Newton's and its line searches'; mean / max), the largest certificate gap relative to the objective; the objective gap to
   ProxSuite on the same states (relative to the ProxSuite objective), and of the warm-started
   solution to a cold one on the last state of the sequence.
 """
@@ -81,6 +81,8 @@ def _solver_stats(ff) -> dict:
            "ipm_iterations": {"mean": float(info.iterations.mean()), "max": int(info.iterations.max())}}
     if info.newton_steps is not None:
         out["newton_steps"] = {"mean": float(info.newton_steps.mean()), "max": int(info.newton_steps.max())}
+    if info.dual_evals is not None:  # Newton's and its line searches' evaluations: the unit of its work
+        out["dual_evals"] = {"mean": float(info.dual_evals.mean()), "max": int(info.dual_evals.max())}
     ok = info.status <= 1
     if ok.any():
         rel = info.gap[ok] / np.maximum(np.abs(info.objective[ok]), 1e-12)

@@ -20,7 +20,8 @@ Jacobian); the duality gap of f(nu) is exactly 0.5 |G f(nu) - w - nu|^2 (the cer
 `info.gap`). Certified: gap <= tol * objective + 1e-14 (1 + |w|^2). The output is f(nu), or the
 projected interior-point iterate where its objective is lower; masked anchors get exactly zero.
 
-Per world `info` = (IPM iterations, Newton steps, duality-gap certificate, objective) and `status`
+Per world `info` = (IPM iterations, Newton steps, duality-gap certificate, objective, dual
+evaluations: Newton's and its line searches', the unit of its work) and `status`
 = 0 solved (certified), 1 not certified within the budget, 2 non-finite input (zero field),
 3 no active anchor (zero field).
 """
@@ -31,7 +32,7 @@ import warp as wp
 
 from fold_warp.kernels.qp_assembly import a_mul, at_mul, b_vec, m_mul, mt_mul, project_pyramid, \
     project_pyramid_jac, skew, tangent_basis
-from fold_warp.kernels.types import vec4d, vec5d, vec6d
+from fold_warp.kernels.types import vec5d, vec6d
 
 mat66d = wp.types.matrix(shape=(6, 6), dtype=wp.float64)
 
@@ -116,7 +117,7 @@ def corrector_dz(s: vec5d, z: vec5d, ds_aff: vec5d, ds: vec5d, sigma_mu: wp.floa
 
 vec21d = wp.types.vector(length=21, dtype=wp.float64)  # symmetric 6x6, upper triangle row by row
 vec28d = wp.types.vector(length=28, dtype=wp.float64)  # one packed block reduction: (y, scalar, sym 6x6)
-vec9d = wp.types.vector(length=9, dtype=wp.float64)
+vec10d = wp.types.vector(length=10, dtype=wp.float64)
 vec3i = wp.types.vector(length=3, dtype=wp.int32)
 
 
@@ -212,9 +213,9 @@ def _certified(gap: wp.float64, obj: wp.float64, tol: wp.float64, wr: vec6d) -> 
 @wp.func
 def _newton(w: int, lane: int, bd: int, nact: int, nu0: vec6d, wr: vec6d, P: wp.array2d(dtype=wp.vec3d),
             BS: wp.array2d(dtype=wp.mat33d), mu: wp.float64, fmax: wp.float64, lam: wp.float64, tol: wp.float64,
-            max_steps: int) -> vec9d:
+            max_steps: int) -> vec10d:
     """Semismooth Newton with backtracking (Armijo on phi) on the dual from nu0. Returns
-    (nu (6), gap, objective, steps); every lane gets the same values."""
+    (nu (6), gap, objective, steps, dual evaluations); every lane gets the same values."""
     half = wp.float64(0.5)
     one = wp.float64(1.0)
     nu = nu0
@@ -228,6 +229,7 @@ def _newton(w: int, lane: int, bd: int, nact: int, nu0: vec6d, wr: vec6d, P: wp.
     gap = half * wp.dot(g, g)
     obj = half * wp.dot(r, r) + half * lam * ff
     steps = int(0)
+    evals = int(1)
     for k in range(max_steps):
         if _certified(gap, obj, tol, wr):
             break
@@ -241,6 +243,7 @@ def _newton(w: int, lane: int, bd: int, nact: int, nu0: vec6d, wr: vec6d, P: wp.
         for ls in range(12):
             nt = nu + t * d
             e2 = _dual_eval(w, lane, bd, nact, nt, P, BS, mu, fmax, lam)
+            evals += 1
             y2 = _unpack_y(e2)
             r2 = y2 - wr
             g2 = r2 - nt
@@ -263,12 +266,13 @@ def _newton(w: int, lane: int, bd: int, nact: int, nu0: vec6d, wr: vec6d, P: wp.
         steps = k + 1
         if accepted == 0:
             break
-    out = vec9d()
+    out = vec10d()
     for j in range(6):
         out[j] = nu[j]
     out[6] = gap
     out[7] = obj
     out[8] = wp.float64(steps)
+    out[9] = wp.float64(evals)
     return out
 
 
@@ -407,7 +411,7 @@ def _allocate_tiled(
     P: wp.array2d(dtype=wp.vec3d), BS: wp.array2d(dtype=wp.mat33d), X: wp.array2d(dtype=wp.vec3d),
     S: wp.array2d(dtype=vec5d), Z: wp.array2d(dtype=vec5d), DX: wp.array2d(dtype=wp.vec3d),
     DXA: wp.array2d(dtype=wp.vec3d),
-    forces: wp.array2d(dtype=wp.vec3d), info: wp.array(dtype=vec4d), status: wp.array(dtype=wp.int32),
+    forces: wp.array2d(dtype=wp.vec3d), info: wp.array(dtype=vec5d), status: wp.array(dtype=wp.int32),
 ):
     """One block per world (launch_tiled). Work arrays are [world, slot]; NU/WOK: the warm-start
     dual point per world and whether it is valid (certified, not reset); `warm_steps`: the Newton
@@ -443,7 +447,7 @@ def _allocate_tiled(
         for a in range(lane, n, bd):
             forces[w, a] = zero3
         if lane == 0:
-            info[w] = vec4d()
+            info[w] = vec5d()
             WOK[w] = 0
             if bad != 0:
                 status[w] = 2
@@ -461,6 +465,7 @@ def _allocate_tiled(
     nact = wp.tile_sum(wp.tile(k - off))[0]
     ipm_it = int(0)
     nt_it = int(0)
+    ev_it = int(0)
     done = int(0)
     nu_best = vec6d()
     gap_best = wp.float64(1e300)
@@ -468,6 +473,7 @@ def _allocate_tiled(
     if warm != 0 and warm_steps > 0 and WOK[w] != 0:
         r = _newton(w, lane, bd, nact, NU[w], wr, P, BS, mu, fmax, lam, tol, warm_steps)
         nt_it += int(r[8])
+        ev_it += int(r[9])
         if r[6] < gap_best:  # false for a non-finite warm start: it is ignored
             nu_best = vec6d(r[0], r[1], r[2], r[3], r[4], r[5])
             gap_best = r[6]
@@ -501,6 +507,7 @@ def _allocate_tiled(
             nu0 = _tile_sum6(y) - wr
             r = _newton(w, lane, bd, nact, nu0, wr, P, BS, mu, fmax, lam, tol, newton_steps)
             nt_it += int(r[8])
+            ev_it += int(r[9])
             if r[6] < gap_best:
                 nu_best = vec6d(r[0], r[1], r[2], r[3], r[4], r[5])
                 gap_best = r[6]
@@ -552,7 +559,7 @@ def _allocate_tiled(
         forces[w, IDX[w, i]] = BS[w, i] * xa
     if lane == 0:
         ok = _certified(gap, obj, tol, wr)
-        info[w] = vec4d(wp.float64(ipm_it), wp.float64(nt_it), gap, obj)
+        info[w] = vec5d(wp.float64(ipm_it), wp.float64(nt_it), gap, obj, wp.float64(ev_it))
         NU[w] = nu_best
         if ok:
             status[w] = 0

@@ -116,8 +116,12 @@ def test_warm_steps_bound_the_warm_attempt():
     np.testing.assert_array_equal(i3.iterations[fell], i_cold.iterations[fell])
     assert (i3.newton_steps[fell] <= i_cold.newton_steps[fell] + 3).all()
     assert (i3.newton_steps[~fell] <= 3).all()
-    for f, i in out.values():
+    for ws, (f, i) in out.items():
         assert (i.status == 0).all()
+        # each Newton run evaluates its start, then at least once a step (line-search trials): a warm
+        # world that fell back ran two
+        runs = 1 + ((i.iterations > 0) & (ws > 0))
+        assert (i.dual_evals >= i.newton_steps + runs).all()
         np.testing.assert_allclose(objective(f, P, w2), objective(f_cold, P, w2), rtol=1e-6, atol=1e-9)
     with pytest.raises(AllocationError, match="warm_steps"):
         WarpAllocator(2, 256, "cpu", warm_steps=-1)

@@ -9,7 +9,7 @@ export PYTHONUNBUFFERED=1 PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" WARP_CACH
 mkdir -p "$OUT"; t0=$(date +%s); lap() { echo "[$1: $(( $(date +%s) - t0 )) s]"; }
 want=${SUITE:-field,profile,sim,env,encoder,train,train_bf16,train_pg,train_ws}  # run in this order: the field and the profile first
 has() { [[ ",$want," == *",$1,"* ]]; }
-has field && { timeout 240 python3 benchmarks/bench_field.py --nworld 256,1024,4096 --anchors 256 --device cuda --env-steps 20 --env-warm-steps 8,4,2,0 ${FIELD_ARGS:-} --out "$OUT/field.json" 2>&1 | tail -20; lap field; }
+has field && { timeout 240 python3 benchmarks/bench_field.py --nworld 256,1024,4096 --anchors 256 --device cuda --env-steps 20 --env-warm-steps 8,16,4,0 ${FIELD_ARGS:-} --out "$OUT/field.json" 2>&1 | tail -20; lap field; }
 has profile && { timeout 100 python3 -m fold_warp.cli profile train --nworld 4096 --steps 16 --device cuda --json > "$OUT/profile_train.json" 2> "$OUT/profile_train.err"; tail -c 1200 "$OUT/profile_train.json"; lap profile; }
 has sim && { timeout 120 python3 benchmarks/bench_sim.py --hand allegro --object box --nworld 1024,4096,8192 --steps 200 --device cuda --out "$OUT/sim.json" 2>&1 | tail -4; lap sim; }
 has env && { timeout 150 python3 benchmarks/bench_env.py --nworld 1024,4096 --field on,off --device cuda --out "$OUT/env.json" 2>&1 | tail -5; lap env; }

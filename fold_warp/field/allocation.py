@@ -106,6 +106,7 @@ class AllocationInfo:
     objective: np.ndarray  # (B,)
     gap: np.ndarray  # (B,) duality-gap certificate (warp) / ProxSuite's duality gap
     newton_steps: np.ndarray | None = None  # (B,) dual Newton steps (warp, method "tiled")
+    dual_evals: np.ndarray | None = None  # (B,) dual evaluations, Newton's and its line searches' ("tiled")
 
     @property
     def n_nonfinite(self) -> int:
@@ -170,7 +171,7 @@ class WarpAllocator:
                  max_iter: int = 30, tol: float | None = None, method: str = "tiled", block_dim: int = 32,
                  ipm_first: int = 6, ipm_more: int = 4, newton_steps: int = 8, warm_steps: int | None = None):
         from fold_warp.kernels import qp_ipm, qp_solver
-        from fold_warp.kernels.types import vec4d, vec6d
+        from fold_warp.kernels.types import vec4d, vec5d, vec6d
         from fold_warp.sim.batch import init_warp, resolve_device
 
         if method not in ("tiled", "ipm"):
@@ -196,7 +197,7 @@ class WarpAllocator:
             self.mask = wp.zeros((nworld, nanchor), dtype=wp.int32, device=self.device)
             self.wrench = wp.zeros(nworld, dtype=vec6d, device=self.device)
             self.forces = wp.zeros((nworld, nanchor), dtype=wp.vec3d, device=self.device)
-            self.info = wp.zeros(nworld, dtype=vec4d, device=self.device)
+            self.info = wp.zeros(nworld, dtype=vec5d if method == "tiled" else vec4d, device=self.device)
             self.status = wp.zeros(nworld, dtype=wp.int32, device=self.device)
         self._warm_ok = False  # method "ipm": the warm start needs one earlier solve
 
@@ -241,7 +242,8 @@ class WarpAllocator:
         info = self.info.numpy().copy()
         st = self.status.numpy().copy()
         if self.method == "tiled":
-            return AllocationInfo(st, info[:, 0].astype(int), info[:, 3], info[:, 2], info[:, 1].astype(int))
+            return AllocationInfo(st, info[:, 0].astype(int), info[:, 3], info[:, 2], info[:, 1].astype(int),
+                                  info[:, 4].astype(int))
         return AllocationInfo(st, info[:, 0].astype(int), info[:, 3], info[:, 2])
 
     def __call__(self, p, n, m, w, warm: bool = False):
