@@ -136,7 +136,9 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
                   hidden=(512, 256, 128), format: str | None = None) -> dict:
     """Per-stage time per control step of stage-2 training: the environment's sections (VOC,
     physics, contact statistics, the field's own stages, the encoder, rewards/observations,
-    resets), policy inference and the PPO update (its time divided by the rollout horizon)."""
+    resets), policy inference and the PPO update (its time divided by the rollout horizon). The
+    sections are timed eagerly (synchronised after each: mostly host launches on a GPU) and, on
+    CUDA, as captured (``captured_ms_per_control_step``: a graph per section, device time)."""
     import torch
     import warp as wp
 
@@ -206,6 +208,8 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
         whole["captured_ok"] = graph.failed is None and graph.replays > 0
         if graph.failed:
             whole["capture_error"] = graph.failed
+    # the env's step again as one CUDA graph per section, each replay timed on the device
+    sections = _section_graph_ms(env, pol, obs, steps) if env.stream is not None else None
     upd = ms["ppo_update_per_step"]
     return {"hand": hand, "task": task, "nworld": nworld, "steps": steps, "device": device,
             "device_name": _device_name(device), "ms_per_control_step": ms, "field_stages_ms": field_stages,
@@ -213,8 +217,35 @@ def profile_train(hand: str, task: str, nworld: int, steps: int, device: str | N
             "ppo_update_first_per_step_ms": 1000.0 * t_upd[0], "ppo": {k: cfg.to_dict()[k] for k in
                                                                         ("minibatch", "mini_epochs", "value_norm")},
             "rollout_step_ms": whole,  # policy + env, no PPO update; add ppo_update_per_step for a training step
+            # CUDA: the env step's sections as captured, device ms each (step_graph.SectionGraphs), and their sum
+            "captured_ms_per_control_step": sections,
+            "captured_sections_total_ms": None if not sections or "error" in sections else sum(sections.values()),
             "training_env_steps_per_s": {k: nworld / ((v + upd) / 1000.0) for k, v in whole.items()
                                          if isinstance(v, float)}}
+
+
+def _section_graph_ms(env, pol, obs, steps: int) -> dict:
+    """Device ms per control step of each of the env step's sections, captured one graph per section
+    (``step_graph.SectionGraphs`` in place of the env's graph) and replayed in order on the policy's
+    sampled actions; or {"error": ...} where the capture fails."""
+    import torch
+
+    from fold_warp.env.step_graph import SectionGraphs
+
+    kept, env.graph = env.graph, SectionGraphs(env)
+    try:
+        for _ in range(2 + steps):  # its eager warm-up, its capture, then the timed replays
+            if env.graph.replays == 1:
+                env.graph.ms = {}
+            with torch.no_grad():
+                obs, *_ = env.step(pol.act(obs))
+        sg = env.graph
+    finally:
+        env.graph = kept
+    if sg.failed is not None:
+        return {"error": sg.failed}
+    n = max(sg.replays - 1, 1)
+    return {k: v / n for k, v in sg.ms.items()}
 
 
 def _rollout_step_ms(env, pol, obs, steps: int, device) -> float:

@@ -236,6 +236,36 @@ def test_the_step_takes_no_host_data_and_reads_nothing_back(make_env, mode, extr
     assert hits == [], "\n".join(sorted(set(hits)))
 
 
+def test_the_section_hook_sees_every_section_in_order_and_changes_nothing(make_env):
+    """``SectionGraphs`` cuts its captures where the step closes a section (``env.section_hook``): the
+    hook is called with each name in the step's order, the field's and the encoder's included, the
+    eager profile's synchronisations are skipped, and the step's outputs are those of a twin without it."""
+    from fold_warp.field.encoder import FieldEncoder, field_latent_fn
+
+    envs = [make_env(nworld=4, mode="residual", random_start=True) for _ in range(2)]
+    torch.manual_seed(0)
+    enc = field_latent_fn(FieldEncoder(latent_dim=envs[0].config.latent_dim))
+    for e in envs:
+        e.latent_fn = enc
+    names = []
+    envs[0].section_hook = names.append
+    envs[0].profile = {}  # the hook takes precedence: nothing is timed
+    a = torch.rand((4, envs[0].action_dim), generator=torch.Generator().manual_seed(1)) * 2 - 1
+    outs = [e._step(a) for e in envs]
+    assert names == ["actions", "assistance", "physics", "contacts", "rewards", "observations", "terminations",
+                     "resets", "field", "encoder", "observations"]
+    assert envs[0].profile == {}
+    for x, y in zip(outs[0][:3], outs[1][:3]):
+        assert torch.equal(x, y)
+
+
+def test_section_graphs_need_a_cuda_env(make_env):
+    from fold_warp.env.step_graph import SectionGraphs
+
+    with pytest.raises(RuntimeError, match="CPU"):
+        SectionGraphs(make_env(nworld=2, mode="residual"))
+
+
 # ------------------------------------------------------------------ CUDA
 def _cuda_envs(env_setup, device="cuda", nworld=64, **kw):
     """The captured env and two eager twins (the second measures how far two eager runs drift apart:
@@ -409,3 +439,20 @@ def test_one_warp_stream_per_torch_stream_survives_new_envs_and_collection(env_s
     with torch.cuda.graph(g, stream=envs[0].stream):
         wp.capture_begin(stream=ws, force_module_load=False, external=True)
         wp.capture_end(stream=ws)
+
+
+@pytest.mark.gpu
+def test_section_graphs_replay_the_step_and_time_every_section(env_setup):
+    """The step captured one graph per section (``SectionGraphs``, what ``profile train`` times) in place
+    of the whole step's graph: it matches the eager step as the whole graph must (resets, a VOC decay,
+    the field and its latent), and every section gets a positive device time that together come within
+    reach of the whole step's replay."""
+    from fold_warp.env.step_graph import SectionGraphs
+
+    envs = _cuda_envs(env_setup, mode="residual", random_start=True, term_pos=0.03, field=True, min_episode=30)
+    envs[0].graph = SectionGraphs(envs[0])
+    together, n_done = _compare_captured_with_eager(envs)
+    assert n_done > 0
+    ms = envs[0].graph.ms
+    assert set(ms) >= {"actions", "assistance", "physics", "rewards", "observations", "resets", "field", "encoder"}
+    assert all(v > 0 for k, v in ms.items() if not k.startswith("("))

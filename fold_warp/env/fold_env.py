@@ -51,7 +51,9 @@ from fold_warp.sim import rewards as R
 
 class _Sections:
     """Profiling of one step: close a section by name; its seconds (synchronised) accumulate in
-    `env.profile` (no-op unless that is a dict), with NVTX ranges where `env.nvtx`."""
+    `env.profile` (no-op unless that is a dict), with NVTX ranges where `env.nvtx`. Where
+    `env.section_hook` is set (``step_graph.SectionGraphs``: a capture per section), it is called with
+    the name instead."""
 
     def __init__(self, env):
         self.env = env
@@ -59,6 +61,9 @@ class _Sections:
 
     def __call__(self, name: str) -> None:
         env = self.env
+        if env.section_hook is not None:
+            env.section_hook(name)
+            return
         if env.profile is None:
             return
         import warp as wp
@@ -89,6 +94,7 @@ def env_stream(tdev):
 
 
 class FoldEnv(EnvTables):
+    section_hook = None  # called with each section's name as the step closes it (step_graph.SectionGraphs)
     # the state, and the kinematics the observations read (after a MuJoCo step these describe the
     # state before the last integration; restoring them instead of recomputing keeps resumes exact)
     _SIM_FIELDS = ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "xfrc_applied", "qfrc_applied", "time",

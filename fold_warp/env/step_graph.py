@@ -75,7 +75,7 @@ class StepGraph:
         key = self._key()
         if self.graph is not None and key == self.key:
             self._in.copy_(a)
-            self.graph.replay()
+            self._replay()
             self.replays += 1
             return clone_outputs(self._out)
         if not self.warm or key != self.key:  # warm-up: a real, eager step
@@ -89,9 +89,12 @@ class StepGraph:
             log.warning("the control step could not be captured as a CUDA graph (%s); running it eagerly",
                         self.failed)
             return e._step(a)
-        self.graph.replay()
+        self._replay()
         self.replays += 1
         return clone_outputs(self._out)
+
+    def _replay(self) -> None:
+        self.graph.replay()
 
     def _capture(self, a) -> None:
         import torch
@@ -111,3 +114,79 @@ class StepGraph:
             finally:
                 wp.capture_end(stream=ws)
         self.graph = g
+
+
+
+class SectionGraphs(StepGraph):
+    """The control step captured as one CUDA graph per profiling section (the names FoldEnv's step
+    closes, ``fold_env._Sections``), all in one memory pool, replayed in the step's order: the work of
+    the whole step's graph, each section timed on the device with CUDA events between replays
+    (``ms``: the sums per section, ``replays`` steps). Put in place of the env's `graph` (``profile
+    train``'s ``captured_ms_per_control_step``): where a captured step's time goes, without the host
+    launches and synchronisations the eager sections' times are mostly made of. A section closed
+    twice in a step (the observations) sums its parts. CUDA only."""
+
+    def __init__(self, env):
+        if env.stream is None:
+            raise RuntimeError("SectionGraphs: the environment runs on the CPU (nothing to capture)")
+        super().__init__(env)
+        self.ms = {}
+        self._g = None
+
+    def _begin(self) -> None:
+        import torch
+        import warp as wp
+
+        self._g = torch.cuda.CUDAGraph()
+        self._g.capture_begin(pool=self._pool, capture_error_mode="thread_local")
+        wp.capture_begin(stream=self._ws, force_module_load=False, external=True)
+
+    def _close(self, name: str) -> None:
+        import warp as wp
+
+        self._tick += 1  # no segment is empty (the one after the last section would be): one ~2 us kernel each
+        wp.capture_end(stream=self._ws)
+        self._g.capture_end()
+        self.graph.append((name, self._g))
+        self._g = None
+
+    def _boundary(self, name: str) -> None:
+        self._close(name)
+        self._begin()
+
+    def _capture(self, a) -> None:
+        import torch
+        import warp as wp
+
+        from fold_warp.sim.batch import warp_stream
+
+        e = self.env
+        self._in = a.clone()
+        self._pool = torch.cuda.graph_pool_handle()
+        self._ws = warp_stream(e.stream)
+        self._tick = torch.zeros((), dtype=torch.int64, device=e.tdev)
+        self.graph = []
+        torch.cuda.synchronize(e.tdev)
+        with wp.ScopedStream(self._ws), torch.cuda.stream(e.stream):
+            self._begin()
+            e.section_hook = self._boundary
+            try:
+                self._out = e._step(self._in)
+            finally:
+                e.section_hook = None
+                if self._g is not None:
+                    self._close("(after the last section)")
+
+    def _replay(self) -> None:
+        import torch
+
+        e = self.env
+        ev = [torch.cuda.Event(enable_timing=True) for _ in range(len(self.graph) + 1)]
+        with torch.cuda.stream(e.stream):
+            ev[0].record()
+            for i, (_, g) in enumerate(self.graph):
+                g.replay()
+                ev[i + 1].record()
+        e.stream.synchronize()
+        for i, (name, _) in enumerate(self.graph):
+            self.ms[name] = self.ms.get(name, 0.0) + ev[i].elapsed_time(ev[i + 1])
