@@ -76,6 +76,10 @@ class EnvConfig:
     cuda_graph: bool = True
     """On CUDA, capture the whole control step (torch and Warp work) as one CUDA graph after its first
     (eager) step and replay it (``env/step_graph.py``); off, or on the CPU, the step runs eagerly."""
+    fused_rewards: bool = False
+    """The reward stage as one Warp launch (``kernels/rewards.reward_terms``: the same terms as the torch
+    stage, ``env/reward_terms.py``, within float32 rounding) instead of its 359 small torch ops; CHORD's
+    terms (``rewards: chord``) stay in torch. Off until a GPU measures it (issue 26)."""
     field_config: dict = dc_field(default_factory=dict)
     """FieldConfig keyword arguments."""
 

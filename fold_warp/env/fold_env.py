@@ -45,7 +45,7 @@ from fold_warp.env.reward_terms import reward_terms
 from fold_warp.env.tables import EnvTables, build_tables
 from fold_warp.env.terminations import Terminations
 from fold_warp.errors import SimulationError
-from fold_warp.kernels.rewards import contact_stats
+from fold_warp.kernels.rewards import contact_stats, reward_terms as fused_reward_terms
 from fold_warp.sim import rewards as R
 
 
@@ -324,8 +324,12 @@ class FoldEnv(EnvTables):
             acc_nrm = self._torch(self.cstats["acc_nrm"])[:, :n]
             supports = (self.wrench_support.demo_at(tt),
                         self.wrench_support.robot_from(contacts["acc_pos"], contacts["acc_w"], acc_nrm))
-        terms, info = reward_terms(self, self.t, self.object_state(), hands, fingers, contacts, a, self.prev,
-                                   self.config.imitation_points, supports)
+        if self.config.fused_rewards and supports is None:
+            terms, info = fused_reward_terms(self, self.t, self.object_state(), hands, fingers, contacts, a, self.prev,
+                                             self.config.imitation_points)
+        else:
+            terms, info = reward_terms(self, self.t, self.object_state(), hands, fingers, contacts, a, self.prev,
+                                       self.config.imitation_points, supports)
         for k, v in (("tips", hands.tips), ("wpos", hands.wpos), ("wquat", hands.wquat)):
             self.prev[k].copy_(v)
         return terms, info
