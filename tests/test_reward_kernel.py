@@ -138,3 +138,31 @@ def test_fused_rewards_on_cuda_captured_match_the_torch_stage(env_setup):
         (_, r1, _, _), (_, r2, _, _) = fused.step(a), eager.step(a)
         torch.testing.assert_close(r1, r2, rtol=1e-4, atol=1e-4)
     assert fused.step_mode.startswith("captured (")
+
+
+def test_the_kernel_replaces_the_torch_stages_ops(make_env):
+    """What the fusion is for: the torch stage dispatches hundreds of ops a step (each a kernel launch
+    on a GPU), the kernel's launcher a few (casts, its outputs and their views)."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    from fold_warp.env.reward_terms import reward_terms as torch_terms
+    from fold_warp.kernels.rewards import reward_terms
+
+    class Count(TorchDispatchMode):
+        n = 0
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            Count.n += 1
+            return func(*args, **(kwargs or {}))
+
+    env = make_env(nworld=4, mode="residual", field=False)
+    a = torch.zeros((4, env.action_dim))
+    env.step(a)
+    args = _inputs(env, a)
+    n = {}
+    for name, fn in (("torch", torch_terms), ("kernel", reward_terms)):
+        Count.n = 0
+        with Count():
+            fn(env, *args)
+        n[name] = Count.n
+    assert n["torch"] > 300 and n["kernel"] * 10 < n["torch"], n
