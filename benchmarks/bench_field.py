@@ -19,8 +19,8 @@ Per world count (same states, same process):
   with ``--env-warm-steps`` a list, ``warp_warm_env_ws<k>`` for each other Newton budget k of the warm
   attempt (``FieldConfig.warm_steps``; 0: every world cold), on the same states;
 - solver statistics: status counts (1 = not certified), interior-point iterations, Newton steps and
-  dual evaluations (Newton's and its line searches'; mean / max), the largest certificate gap relative to the objective; the objective gap to
-  ProxSuite on the same states (relative to the ProxSuite objective), and of the warm-started
+  dual evaluations (Newton's and its line searches'; mean / max), the largest certificate gap
+  relative to the objective; the objective gap to ProxSuite on the same states (relative to the ProxSuite objective), and of the warm-started
   solution to a cold one on the last state of the sequence.
 """
 

@@ -116,7 +116,6 @@ class StepGraph:
         self.graph = g
 
 
-
 class SectionGraphs(StepGraph):
     """The control step captured as one CUDA graph per profiling section (the names FoldEnv's step
     closes, ``fold_env._Sections``), all in one memory pool, replayed in the step's order: the work of
