@@ -579,12 +579,11 @@ def alloc_work_tiled(nworld: int, nanchor: int, device) -> dict:
 
 
 def allocate_tiled(pos, nrm, mask, wrench, mu, fmax, lam, max_iter, ipm_first, ipm_more, newton_steps, tol, warm,
-                   work, forces, info, status, block_dim: int = 32, warm_steps: int | None = None) -> None:
+                   work, forces, info, status, warm_steps: int, block_dim: int = 32) -> None:
     """One launch for all worlds, one block of `block_dim` lanes per world (1 on Warp's CPU backend
     unless ``wp.config.enable_cpu_blocks``). `work` from ``alloc_work_tiled``. Graph-capturable:
     no host synchronisation, the warm flag is per world on the device (WOK). `warm_steps`: Newton
-    steps of the warm attempt before a world falls back to the cold path (default `newton_steps`)."""
-    warm_steps = newton_steps if warm_steps is None else warm_steps
+    steps of the warm attempt before a world falls back to the cold path."""
     wp.launch_tiled(_allocate_tiled, dim=[pos.shape[0]],
                     inputs=[pos, nrm, mask, wrench, wp.float64(mu), wp.float64(fmax), wp.float64(lam), int(max_iter),
                             int(ipm_first), int(ipm_more), int(newton_steps), wp.float64(tol), int(warm), int(warm_steps)],

@@ -10,6 +10,7 @@ import warp as wp
 from mujoco_warp._src.support import contact_force_fn  # noqa: PLC2701 - per-contact force decode
 
 from fold_warp.kernels.types import vec5
+from fold_warp.kernels.wrench import rotvec_of
 
 
 @wp.kernel
@@ -77,26 +78,9 @@ def contact_stats(m, d, tables: dict, body_top: int, body_bottom: int, out: dict
 # ------------------------------------------------------------------ the reward terms, one thread per world
 @wp.func
 def _quat_angle(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float, b3: float) -> float:
-    """Angle of the rotation a b^-1 (w, x, y, z quaternions), the shorter way (sim/rewards.quat_angle)."""
-    # e = a * conj(b)
-    ew = a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3
-    ex = -a0 * b1 + a1 * b0 - a2 * b3 + a3 * b2
-    ey = -a0 * b2 + a1 * b3 + a2 * b0 - a3 * b1
-    ez = -a0 * b3 - a1 * b2 + a2 * b1 + a3 * b0
-    if ew < 0.0:
-        ew = -ew
-    n = wp.sqrt(ex * ex + ey * ey + ez * ez)
-    if n > 1.0e-7:
-        return 2.0 * wp.atan2(n, ew)
-    return n * 2.0 / wp.max(ew, 1.0e-12)
-
-
-@wp.func
-def _dist3(a: wp.array2d(dtype=float), i: int, b: wp.array2d(dtype=float), j: int) -> float:
-    x = a[i, 0] - b[j, 0]
-    y = a[i, 1] - b[j, 1]
-    z = a[i, 2] - b[j, 2]
-    return wp.sqrt(x * x + y * y + z * z)
+    """Angle of the rotation a b^-1 (w, x, y, z quaternions), the shorter way (sim/rewards.quat_angle):
+    the length of the wrench kernel's log map."""
+    return wp.length(rotvec_of(wp.quat(a1, a2, a3, a0) * wp.quat(-b1, -b2, -b3, b0)))  # a conj(b)
 
 
 @wp.kernel

@@ -213,7 +213,7 @@ class WarpAllocator:
                 qp_solver.allocate_tiled(self.pos, self.nrm, self.mask, self.wrench, self.mu, self.fmax, self.lam,
                                          self.max_iter, self.ipm_first, self.ipm_more, self.newton_steps, self.tol,
                                          int(warm), self.work, self.forces, self.info, self.status,
-                                         block_dim=self.block_dim, warm_steps=self.warm_steps)
+                                         self.warm_steps, block_dim=self.block_dim)
             else:
                 qp_ipm.allocate_ipm(self.pos, self.nrm, self.mask, self.wrench, self.mu, self.fmax, self.lam,
                                     self.max_iter, self.tol, int(warm and self._warm_ok), self.work, self.forces,
